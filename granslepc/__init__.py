@@ -1,0 +1,41 @@
+"""granslepc: damped vibrations of granular packings.
+
+Pipeline: Packing -> dem (packings) -> network (contacts) -> model (M, K, B)
+-> problem (quadratic eigenproblem) -> modes (complex normal modes).
+
+PETSc-bound names (LinearModel, QuadraticEigenproblem, solve_modes, ...) are
+imported on first use, so that the geometry and DEM parts load without PETSc.
+"""
+
+from importlib import import_module
+
+from ._version import __version__
+from .errors import (AccuracyError, ConvergenceError, GranslepcError, InputError,
+                     PackingFileError, PetscBuildError)
+from .grains import Grains
+from .packing import Packing
+
+_LAZY = {
+    "generate_packing": "granslepc.dem",
+    "Simulation": "granslepc.dem",
+    "ContactNetwork": "granslepc.network",
+    "LinearModel": "granslepc.model",
+    "Damping": "granslepc.model",
+    "QuadraticEigenproblem": "granslepc.problem",
+    "solve_modes": "granslepc.modes",
+    "ModeSet": "granslepc.modes",
+}
+
+__all__ = ["__version__", "Grains", "Packing", "GranslepcError", "InputError",
+           "PackingFileError", "PetscBuildError", "ConvergenceError", "AccuracyError",
+           *_LAZY]
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        return getattr(import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'granslepc' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(__all__)
