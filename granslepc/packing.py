@@ -218,9 +218,20 @@ class Packing:
 
     __hash__ = None
 
+    def __reduce__(self):
+        # MappingProxyType does not pickle; rebuild from plain fields (and validate again).
+        fields = {f: getattr(self, f) for f in ("positions", "radii", "fixed", "box", "periodic",
+                                                 "gravity", "grains")}
+        fields["metadata"] = dict(self.metadata)
+        return (_rebuild, (fields,))
+
     def __repr__(self):
         return (f"Packing(n_grains={self.n_grains}, n_fixed={self.n_fixed}, "
                 f"box={self.box.tolist()}, periodic={self.periodic.tolist()})")
+
+
+def _rebuild(fields):
+    return Packing(**fields)
 
 
 def _as_float_array(name, value):

@@ -1,0 +1,153 @@
+"""HDF5 packing files.
+
+Schema (``schema_version`` 1)::
+
+    /                      attrs: format = "granslepc-packing", schema_version = 1,
+                                  granslepc_version, complete = True (written last),
+                                  created (ISO time), n_grains, n_fixed
+    /grains                attrs: radius, density, shear_modulus, poisson_ratio (SI)
+    /box                   (3,) float64, m
+    /periodic              (3,) bool
+    /gravity               (3,) float64, m/s^2
+    /positions             (n, 3) float64, m
+    /radii                 (n,) float64, m
+    /fixed                 (n,) bool
+    /metadata              attrs: free-form provenance
+
+Files are written to a temporary name in the target's directory, flushed,
+fsynced and renamed over the target, so a crash never leaves a readable
+half-written file under the target name.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import os
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from .._version import __version__
+from ..errors import GranslepcError, InputError, PackingFileError
+from ..grains import Grains
+
+__all__ = ["SCHEMA_VERSION", "FORMAT", "save_packing", "load_packing", "atomic_path"]
+
+SCHEMA_VERSION = 1
+FORMAT = "granslepc-packing"
+_ARRAYS = ("box", "periodic", "gravity", "positions", "radii", "fixed")
+
+
+@contextmanager
+def atomic_path(path):
+    """Yield a temporary path next to ``path``; rename it onto ``path`` on success.
+
+    On any exception the temporary file is removed and ``path`` is untouched.
+    """
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    if not directory.is_dir():
+        raise InputError(f"cannot write {path}: directory {directory} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def save_packing(packing, path) -> None:
+    """Write ``packing`` to the HDF5 file ``path`` atomically (see module docstring)."""
+    import h5py
+
+    with atomic_path(path) as tmp:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["format"] = FORMAT
+            f.attrs["schema_version"] = SCHEMA_VERSION
+            f.attrs["granslepc_version"] = __version__
+            f.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+            f.attrs["n_grains"] = packing.n_grains
+            f.attrs["n_fixed"] = packing.n_fixed
+            g = f.create_group("grains")
+            for k, v in packing.grains.to_dict().items():
+                g.attrs[k] = v
+            for name in _ARRAYS:
+                f.create_dataset(name, data=getattr(packing, name))
+            m = f.create_group("metadata")
+            for k, v in packing.metadata.items():
+                m.attrs[k] = v
+            f.flush()
+            f.attrs["complete"] = True
+
+
+def _read(path):
+    import h5py
+
+    from ..packing import Packing
+
+    path = Path(path)
+    if not path.exists():
+        raise PackingFileError(f"packing file {path} does not exist")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise PackingFileError(f"{path} is not a readable HDF5 file ({exc})") from None
+    with f:
+        if f.attrs.get("format") != FORMAT:
+            raise PackingFileError(f"{path} is not a granslepc packing file "
+                                   f"(root attribute format={f.attrs.get('format')!r})")
+        version = f.attrs.get("schema_version")
+        if version != SCHEMA_VERSION:
+            raise PackingFileError(f"{path} has packing schema_version {version!r}; this granslepc "
+                                   f"({__version__}) reads schema_version {SCHEMA_VERSION}")
+        if not f.attrs.get("complete", False):
+            raise PackingFileError(f"{path} is incomplete (its write did not finish)")
+        try:
+            arrays = {name: f[name][()] for name in _ARRAYS}
+            grains = Grains(**{k: float(f["grains"].attrs[k]) for k in Grains().to_dict()})
+            meta = {k: _plain(v) for k, v in f["metadata"].attrs.items()}
+        except KeyError as exc:
+            raise PackingFileError(f"{path} lacks {exc} required by the packing schema") from None
+        except OSError as exc:
+            raise PackingFileError(f"{path} is damaged ({exc})") from None
+    try:
+        return Packing(grains=grains, metadata=meta, **arrays)
+    except InputError as exc:
+        raise PackingFileError(f"{path} holds an invalid packing: {exc}") from None
+
+
+def _plain(v):
+    if isinstance(v, bytes):
+        return v.decode()
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def load_packing(path, comm=None):
+    """Read a packing file; with an mpi4py ``comm``, rank 0 reads and broadcasts.
+
+    Errors are broadcast too, so every rank raises the same exception.
+    Collective on comm.
+    """
+    if comm is None or comm.size == 1:
+        return _read(path)
+    result = None
+    if comm.rank == 0:
+        try:
+            result = _read(path)
+        except GranslepcError as exc:
+            result = exc
+    result = comm.bcast(result, root=0)
+    if isinstance(result, BaseException):
+        raise result
+    return result
