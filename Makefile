@@ -1,0 +1,26 @@
+# The two commands of the README:
+#   make main   -- set up (if needed) and run the main job on the shipped default packing
+#   make test   -- set up (if needed) and run the test suite, serially and under mpiexec -n 2
+.PHONY: setup main test test-serial test-mpi lint bench
+
+VENV := .venv
+PYTEST := $(VENV)/bin/python -m pytest -p no:cacheprovider --color=no
+# OpenMPI refuses to start as root unless told; only the test runner says so
+# (CI runs as root). Users running as themselves need none of this.
+MPIEXEC := OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1 mpiexec -n 2
+
+setup:
+	@bash scripts/setup.sh
+
+main: setup
+	$(VENV)/bin/granslepc paper
+
+test: setup
+	$(PYTEST) -q tests
+	$(MPIEXEC) $(PYTEST) -q -m mpi tests
+
+lint: setup
+	$(VENV)/bin/ruff check granslepc tests drivers benchmarks
+
+bench: setup
+	for b in benchmarks/bench_*.py; do $(VENV)/bin/python $$b || exit 1; done
