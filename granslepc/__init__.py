@@ -10,8 +10,14 @@ imported on first use, so that the geometry and DEM parts load without PETSc.
 from importlib import import_module
 
 from ._version import __version__
-from .errors import (AccuracyError, ConvergenceError, GranslepcError, InputError,
-                     PackingFileError, PetscBuildError)
+from .errors import (
+    AccuracyError,
+    ConvergenceError,
+    GranslepcError,
+    InputError,
+    PackingFileError,
+    PetscBuildError,
+)
 from .grains import Grains
 from .packing import Packing
 

@@ -50,11 +50,10 @@ class Grains:
     def __post_init__(self):
         for name in ("radius", "density", "shear_modulus"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float, np.floating, np.integer)) and math.isfinite(value)
-                    and value > 0):
+            if not (_is_real(value) and math.isfinite(value) and value > 0):
                 raise InputError(f"Grains.{name} must be a finite positive number, got {value!r}")
         nu = self.poisson_ratio
-        if not (isinstance(nu, (int, float, np.floating, np.integer)) and -1.0 < nu < 0.5):
+        if not (_is_real(nu) and -1.0 < nu < 0.5):
             raise InputError(f"Grains.poisson_ratio must lie in (-1, 0.5), got {nu!r}")
 
     # -- paper constants -------------------------------------------------
@@ -95,3 +94,7 @@ class Grains:
         return {"radius": float(self.radius), "density": float(self.density),
                 "shear_modulus": float(self.shear_modulus),
                 "poisson_ratio": float(self.poisson_ratio)}
+
+
+def _is_real(value) -> bool:
+    return isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)

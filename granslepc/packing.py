@@ -163,7 +163,7 @@ class Packing:
     def summary(self) -> str:
         """A few lines describing the packing (grains, walls, box, packing fraction)."""
         b = self.box * 1e3
-        per = "".join(a for a, p in zip("xyz", self.periodic) if p) or "none"
+        per = "".join(a for a, p in zip("xyz", self.periodic, strict=False) if p) or "none"
         r = self.radii * 1e3
         lines = [
             f"grains:           {self.n_grains} ({self.n_mobile} mobile, {self.n_fixed} wall)",

@@ -74,7 +74,7 @@ def save_packing(packing, path) -> None:
             f.attrs["format"] = FORMAT
             f.attrs["schema_version"] = SCHEMA_VERSION
             f.attrs["granslepc_version"] = __version__
-            f.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+            f.attrs["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
             f.attrs["n_grains"] = packing.n_grains
             f.attrs["n_fixed"] = packing.n_fixed
             g = f.create_group("grains")
