@@ -1,0 +1,479 @@
+"""The linear model of a packing: mass, stiffness and damping matrices in reduced units.
+
+:class:`LinearModel` turns a settled :class:`~granslepc.packing.Packing` into
+distributed PETSc AIJ matrices M, K and C (B = xi C) of the linearized
+dynamics about the static state (PHYSICS.md sections 2-4, 6)::
+
+    H(omega) u = (-omega^2 M - i omega B + K) u = f_w(omega) W,
+
+time dependence e^{-i omega t}, for the mobile grains (walls prescribed, rattlers
+removed or regularised). Inside, everything is in reduced units (length
+``length_unit``, mass ``mass_unit``, stiffness ``stiffness_unit``, time
+``time_unit = sqrt(mass_unit / stiffness_unit)``, rotations as L0 * theta);
+the conversion factors are properties of the model, SI at the boundary.
+
+Damping (:class:`Damping`):
+
+- ``"contact"`` (the paper's, eqs. 6-7): every contact gets a dashpot block
+  equal to its stiffness block with k_n, k_t replaced by xi * mean(k_n),
+  xi * mean(k_t), the means over the contacts used (mobile-mobile and
+  mobile-wall contacts of the model's grains); same projections and lever
+  arms. B does not commute with K.
+- ``"proportional"``: B = xi K exactly (built by scaling K), the analytic
+  reference case of PHYSICS.md section 5.
+
+The paper's k^N = k_n R^{1/2} x^{1/2} is twice the tangent stiffness k_n = 2 E* a
+used here (per unit change of the centre distance); likewise k^T = 2 k_t. The
+damping forces agree: xi k^N xdot = xi k_n deltadot since delta = 2x.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._petsc import PETSc
+from .assembly import (assemble_rows, contact_stiffnesses, dof_layout, gather_csr,
+                       grain_ranges, petsc_aij, petsc_diagonal, petsc_vec, used_contacts)
+from .errors import InputError
+from .network import MOBILE_MOBILE, MOBILE_WALL, ContactNetwork, normalize_friction
+
+__all__ = ["Damping", "LinearModel", "DAMPING_MODELS"]
+
+log = logging.getLogger(__name__)
+
+DAMPING_MODELS = ("contact", "proportional")
+
+
+@dataclass(frozen=True)
+class Damping:
+    """Damping model and its time constant.
+
+    Parameters
+    ----------
+    model : {"contact", "proportional"}
+        ``"contact"``: the paper's dashpots xi * mean(k) on every contact
+        (same projections and lever arms as the springs). ``"proportional"``:
+        B = xi K exactly.
+    xi : float
+        Damping time xi in s (the paper quotes it in ms), finite and >= 0.
+
+    Raises
+    ------
+    InputError
+        For an unknown model name or a negative, infinite or non-numeric xi.
+    """
+
+    model: str = "contact"
+    xi: float = 0.0
+
+    def __post_init__(self):
+        if self.model not in DAMPING_MODELS:
+            raise InputError(f"unknown damping model {self.model!r}: use one of {DAMPING_MODELS}")
+        xi = self.xi
+        if isinstance(xi, bool) or not isinstance(xi, (int, float, np.integer, np.floating)):
+            raise InputError(f"damping xi must be a number of seconds, got {xi!r}")
+        if not math.isfinite(xi) or xi < 0:
+            raise InputError(f"damping xi must be finite and >= 0 (in s), got {xi!r}")
+        object.__setattr__(self, "xi", float(xi))
+
+
+def _petsc_comm(comm):
+    if comm is None:
+        return PETSc.COMM_WORLD
+    if isinstance(comm, PETSc.Comm):
+        return comm
+    return PETSc.Comm(comm)  # an mpi4py communicator
+
+
+class LinearModel:
+    """M, K, C (B = xi C) and the wall coupling of a packing, as distributed PETSc objects.
+
+    Build with :meth:`from_packing`. Rows are owned by contiguous ranges of
+    grains (block size ``dofs_per_grain``); all matrices are real-valued AIJ
+    in the complex-scalar PETSc, in reduced units.
+
+    Attributes
+    ----------
+    comm : PETSc.Comm
+    friction : {"slip", "stick"}
+    damping : Damping
+    xi : float
+        Damping time in s.
+    dofs_per_grain : int
+        3 (slip) or 6 (stick); dof order per grain (u_x, u_y, u_z[, L0 theta_x,
+        L0 theta_y, L0 theta_z]).
+    n_grains, n_dof : int
+        Mobile grains in the model and their dofs.
+    grain_ids : ndarray of int64, shape (n_grains,)
+        Packing index of each model grain (model grain i has dofs
+        i * dofs_per_grain ...).
+    removed_rattlers : ndarray of int64
+        Packing indices of the grains removed as rattlers (empty with
+        ``rattlers="keep"``); ``rattlers`` lists those found either way.
+    network : ContactNetwork
+        The network the model was built from (after rattler removal).
+    M, K, C, B : PETSc.Mat
+        Mass, stiffness, damping per unit reduced xi, damping (B = xi_reduced C).
+    """
+
+    def __init__(self, *, comm, network, layout, friction, damping, prestress, rattlers,
+                 removed, regularization, K, C, M, k_wall, c_wall, mass_weights, grain_range,
+                 mean_stiffness):
+        self._comm = comm
+        self._network = network
+        self._layout = layout
+        self._friction = friction
+        self._damping = damping
+        self._prestress = prestress
+        self._rattler_mode = rattlers
+        self._rattlers = removed
+        self._regularization = regularization
+        self._K, self._C, self._M = K, C, M
+        self._k_wall, self._c_wall = k_wall, c_wall
+        self._mass_weights = mass_weights
+        self._grain_range = grain_range
+        self._mean_stiffness = mean_stiffness
+        self._B = None
+
+    # -- construction ------------------------------------------------------
+    @classmethod
+    def from_packing(cls, packing, grains=None, *, friction="slip", damping=None,
+                     prestress=False, rattlers="remove", regularization=None,
+                     comm=None) -> LinearModel:
+        """Linearize the contact mechanics of a settled packing.
+
+        Parameters
+        ----------
+        packing : Packing
+            The static state (walls = ``packing.fixed``).
+        grains : Grains, optional
+            Material; default ``packing.grains``.
+        friction : {"slip", "stick"}
+            "slip": frictionless, normal springs only, 3 dof per grain.
+            "stick": perfect stick, Mindlin tangential springs with lever arms,
+            6 dof per grain.
+        damping : Damping, optional
+            Default ``Damping()`` (contact model, xi = 0).
+        prestress : bool
+            Add the geometric stiffness -(f/r) [P -P; -P P] of the normal forces.
+        rattlers : {"remove", "keep"}
+            "remove" (default): rattlers and floating clusters are removed
+            (:meth:`ContactNetwork.remove_rattlers`, logged, listed in
+            ``removed_rattlers``). "keep": they stay, and ``regularization``
+            is added to the diagonal of their dofs.
+        regularization : float, optional
+            Reduced stiffness (units of ``stiffness_unit``) tying each kept
+            rattler dof to the ground; default 1e-8 with ``rattlers="keep"``.
+            0 keeps K exactly as linearized (singular when rattlers exist).
+        comm : PETSc.Comm or mpi4py communicator, optional
+            Default PETSc.COMM_WORLD.
+
+        Returns
+        -------
+        LinearModel
+
+        Raises
+        ------
+        InputError
+            No contacts, every grain a rattler, an overlap beyond 0.1 R, an
+            unknown friction, damping or rattler option.
+
+        Notes
+        -----
+        Collective on comm. Every rank builds the (numpy) contact network,
+        then assembles only the rows of its own grains.
+        """
+        friction = normalize_friction(friction)
+        damping = Damping() if damping is None else damping
+        if not isinstance(damping, Damping):
+            raise InputError(f"damping must be a Damping, got {type(damping).__name__}")
+        if rattlers not in ("remove", "keep"):
+            raise InputError(f"unknown rattlers option {rattlers!r}: use 'remove' or 'keep'")
+        if grains is not None and grains != packing.grains:
+            packing = packing.replace(grains=grains)
+        comm = _petsc_comm(comm)
+
+        network = ContactNetwork.from_packing(packing)
+        if not ((network.kind == MOBILE_MOBILE) | (network.kind == MOBILE_WALL)).any():
+            raise InputError("the packing has no contacts between mobile grains or with the "
+                             "walls: there is nothing to linearize")
+        if not network.mobile.any():
+            raise InputError("the packing has no mobile grains (all are walls)")
+        reduced, found = network.remove_rattlers(friction, allow_empty=rattlers == "keep")
+        if rattlers == "remove":
+            network, removed, reg = reduced, found, None
+        else:
+            removed = found
+            reg = 1e-8 if regularization is None else float(regularization)
+            if found.size:
+                log.warning("keeping %d rattler grains, regularised by %g stiffness units",
+                            found.size, reg)
+        layout = dof_layout(network, friction)
+        return cls._assemble(comm, network, layout, friction, damping, bool(prestress),
+                             rattlers, removed, reg)
+
+    @classmethod
+    def _assemble(cls, comm, network, layout, friction, damping, prestress, rattlers, removed,
+                  reg, K=None):
+        bs = layout.dofs_per_grain
+        ranges = grain_ranges(layout.n_grains, comm.getSize())
+        g0, g1 = int(ranges[comm.getRank()]), int(ranges[comm.getRank() + 1])
+        used = network.select(used_contacts(network, layout.index))
+        k_n, k_t, _ = contact_stiffnesses(used)
+        mean = (float(k_n.mean()) / layout.units.stiffness,
+                float(k_t.mean()) / layout.units.stiffness)
+        regularization = None
+        if reg is not None and removed.size:
+            regularization = (layout.index[removed], reg)
+        contact = damping.model == "contact"
+        rows = assemble_rows(network, layout, (g0, g1), prestress=prestress,
+                             damping=mean if contact else None, regularization=regularization)
+        n_dof = layout.n_dof
+        if K is None:
+            K = petsc_aij(rows.K, n_dof, bs, comm)
+        C = petsc_aij(rows.C, n_dof, bs, comm) if contact else K
+        c_wall = rows.c_wall if contact else rows.k_wall
+        M = petsc_diagonal(layout.mass_diagonal[g0 * bs:g1 * bs], n_dof, bs, comm)
+        weights = np.zeros((g1 - g0, bs))
+        weights[:, 2] = layout.mass_diagonal[g0 * bs:g1 * bs].reshape(-1, bs)[:, 2]
+        model = cls(comm=comm, network=network, layout=layout, friction=friction,
+                    damping=damping, prestress=prestress, rattlers=rattlers, removed=removed,
+                    regularization=reg, K=K, C=C, M=M,
+                    k_wall=petsc_vec(rows.k_wall, n_dof, bs, comm),
+                    c_wall=petsc_vec(c_wall, n_dof, bs, comm),
+                    mass_weights=petsc_vec(weights.ravel(), n_dof, bs, comm),
+                    grain_range=(g0, g1), mean_stiffness=mean)
+        log.info("linear model: %d grains, %d dof, friction %s, damping %s", layout.n_grains,
+                 n_dof, friction, damping)
+        return model
+
+    def with_damping(self, damping) -> LinearModel:
+        """The same model with another damping; shares M and K (and C if the model name is kept).
+
+        Changing only xi never re-assembles; changing the damping model
+        assembles the new C once. Collective on comm.
+        """
+        if not isinstance(damping, Damping):
+            raise InputError(f"damping must be a Damping, got {type(damping).__name__}")
+        if damping.model == self._damping.model:
+            new = LinearModel.__new__(LinearModel)
+            new.__dict__.update(self.__dict__)
+            new._damping = damping
+            new._B = None
+            return new
+        reg = self._regularization if self._rattler_mode == "keep" else None
+        return LinearModel._assemble(self._comm, self._network, self._layout, self._friction,
+                                     damping, self._prestress, self._rattler_mode,
+                                     self._rattlers, reg, K=self._K)
+
+    def with_xi(self, xi) -> LinearModel:
+        """The same model with damping time ``xi`` (s); shares M, K and C."""
+        return self.with_damping(Damping(self._damping.model, xi))
+
+    # -- read-only properties ---------------------------------------------
+    comm = property(lambda self: self._comm, doc="PETSc communicator of the matrices.")
+    friction = property(lambda self: self._friction, doc='"slip" or "stick".')
+    damping = property(lambda self: self._damping, doc="The Damping.")
+    prestress = property(lambda self: self._prestress, doc="Whether K has the geometric term.")
+    network = property(lambda self: self._network, doc="The ContactNetwork used.")
+    layout = property(lambda self: self._layout, doc="The DofLayout (assembly.DofLayout).")
+    M = property(lambda self: self._M, doc="Mass matrix (reduced units), PETSc AIJ.")
+    K = property(lambda self: self._K, doc="Stiffness matrix (reduced units), PETSc AIJ.")
+    C = property(lambda self: self._C, doc="Damping per unit reduced xi; B = xi_reduced C.")
+    mass_weights = property(lambda self: self._mass_weights,
+                            doc="Vec of m_i / mass_unit on the z translations, 0 elsewhere.")
+    grain_range = property(lambda self: self._grain_range,
+                           doc="Model grains [g0, g1) whose rows this rank owns.")
+
+    @property
+    def xi(self) -> float:
+        """Damping time xi in s."""
+        return self._damping.xi
+
+    @property
+    def xi_reduced(self) -> float:
+        """xi / time_unit."""
+        return self._damping.xi / self.time_unit
+
+    @property
+    def B(self):
+        """Damping matrix B = xi_reduced C (reduced units), PETSc AIJ, same sparsity as K."""
+        if self._B is None:
+            B = self._C.copy()
+            B.scale(self.xi_reduced)
+            self._B = B
+        return self._B
+
+    @property
+    def dofs_per_grain(self) -> int:
+        return self._layout.dofs_per_grain
+
+    @property
+    def n_grains(self) -> int:
+        """Number of mobile grains in the model."""
+        return self._layout.n_grains
+
+    @property
+    def n_dof(self) -> int:
+        return self._layout.n_dof
+
+    @property
+    def grain_ids(self) -> np.ndarray:
+        """Packing indices of the model's grains, shape (n_grains,)."""
+        return self._layout.grain_ids
+
+    @property
+    def removed_rattlers(self) -> np.ndarray:
+        """Packing indices of the grains removed as rattlers (empty if kept)."""
+        if self._rattler_mode == "keep":
+            return np.zeros(0, dtype=np.int64)
+        return self._rattlers
+
+    @property
+    def rattlers(self) -> np.ndarray:
+        """Packing indices of the rattlers found (removed or kept and regularised)."""
+        return self._rattlers
+
+    @property
+    def mean_contact_stiffness(self) -> tuple:
+        """(mean k_n, mean k_t) over the contacts used, in N/m (the contact damping's)."""
+        s = self._layout.units.stiffness
+        return (self._mean_stiffness[0] * s, self._mean_stiffness[1] * s)
+
+    @property
+    def length_unit(self) -> float:
+        """Length unit in m (mean radius of the model's grains)."""
+        return self._layout.units.length
+
+    @property
+    def mass_unit(self) -> float:
+        """Mass unit in kg (mean mass of the model's grains)."""
+        return self._layout.units.mass
+
+    @property
+    def stiffness_unit(self) -> float:
+        """Stiffness unit in N/m (mean tangent k_n = 2 E* a of the contacts used)."""
+        return self._layout.units.stiffness
+
+    @property
+    def time_unit(self) -> float:
+        """Time unit sqrt(mass_unit / stiffness_unit) in s."""
+        return self._layout.units.time
+
+    @property
+    def frequency_unit(self) -> float:
+        """Angular frequency unit 1 / time_unit in rad/s."""
+        return self._layout.units.frequency
+
+    @property
+    def total_mass(self) -> float:
+        """Mass of the model's (mobile) grains in kg."""
+        return float(self._layout.mass_diagonal.reshape(-1, self.dofs_per_grain)[:, 0].sum()
+                     * self.mass_unit)
+
+    # -- wall coupling -----------------------------------------------------
+    def wall_force(self, omega):
+        """Wall coupling f_w(omega) = -(K_mw - i omega B_mw) 1_wz (PHYSICS.md section 6).
+
+        Parameters
+        ----------
+        omega : float
+            Angular frequency in rad/s (SI); converted to omega * time_unit inside.
+
+        Returns
+        -------
+        PETSc.Vec
+            Reduced units (force per unit wall displacement, in stiffness units),
+            so that H(omega) u = f_w W with u / W dimensionless and
+            M_eff(omega) = (mass_weights . u / W) * mass_unit. Collective on comm.
+        """
+        w = float(omega) * self.time_unit
+        f = self._k_wall.copy()
+        f.axpy(-1j * w * self.xi_reduced, self._c_wall)
+        f.scale(-1.0)
+        return f
+
+    @property
+    def wall_stiffness(self):
+        """K_mw 1_wz (reduced), a Vec: f_w(0) = -wall_stiffness."""
+        return self._k_wall
+
+    @property
+    def wall_damping(self):
+        """C_mw 1_wz (reduced, per unit reduced xi), a Vec: B_mw 1_wz = xi_reduced * this."""
+        return self._c_wall
+
+    # -- conversions -------------------------------------------------------
+    def to_scipy(self):
+        """(M, B, K) as real scipy CSR in reduced units, gathered on every rank.
+
+        For small systems and tests. Collective on comm.
+        """
+        return tuple(gather_csr(A).real.tocsr() for A in (self.M, self.B, self.K))
+
+    def vector_to_numpy(self, v) -> np.ndarray:
+        """All entries of a PETSc Vec of this model on every rank. Collective on comm."""
+        parts = self._comm.tompi4py().allgather(v.getArray(readonly=True).copy())
+        return np.concatenate(parts)
+
+    def export(self, directory, format="petsc"):
+        """Write M, K, B and the wall coupling to ``directory`` for other solvers.
+
+        Files: ``M``, ``K``, ``B`` (matrices), ``wall_K`` = K_mw 1_wz and
+        ``wall_B`` = B_mw 1_wz (so f_w(omega) = -(wall_K - i omega wall_B), omega
+        reduced), ``mass_weights``; extension ``.dat`` (PETSc binary, complex
+        scalars, readable by PetscBinaryRead.m / petsc4py) or ``.mtx`` (Matrix
+        Market, real, written by rank 0). ``units.json`` holds the conversion
+        factors and the conventions. Collective on comm.
+        """
+        if format not in ("petsc", "matrix-market"):
+            raise InputError(f"unknown export format {format!r}: use 'petsc' or 'matrix-market'")
+        rank = self._comm.getRank()
+        if rank == 0:
+            os.makedirs(directory, exist_ok=True)
+        self._comm.barrier()
+        wall_b = self._c_wall.copy()
+        wall_b.scale(self.xi_reduced)
+        objects = {"M": self.M, "K": self.K, "B": self.B, "wall_K": self._k_wall,
+                   "wall_B": wall_b, "mass_weights": self._mass_weights}
+        if format == "petsc":
+            for name, obj in objects.items():
+                viewer = PETSc.Viewer().createBinary(os.path.join(directory, name + ".dat"), "w",
+                                                     comm=self._comm)
+                obj.view(viewer)
+                viewer.destroy()
+        else:
+            import scipy.io
+            gathered = {}
+            for name, obj in objects.items():
+                if isinstance(obj, PETSc.Mat):
+                    gathered[name] = gather_csr(obj).real.tocsr()
+                else:
+                    gathered[name] = self.vector_to_numpy(obj).real[:, None]
+            if rank == 0:
+                for name, value in gathered.items():
+                    scipy.io.mmwrite(os.path.join(directory, name + ".mtx"), value,
+                                     field="real", symmetry="general")
+        if rank == 0:
+            meta = {"length_unit_m": self.length_unit, "mass_unit_kg": self.mass_unit,
+                    "stiffness_unit_N_per_m": self.stiffness_unit, "time_unit_s": self.time_unit,
+                    "friction": self.friction, "dofs_per_grain": self.dofs_per_grain,
+                    "damping_model": self.damping.model, "xi_s": self.xi,
+                    "xi_reduced": self.xi_reduced, "n_dof": self.n_dof,
+                    "grain_ids": self.grain_ids.tolist(),
+                    "convention": "H(w) u = (-w^2 M - i w B + K) u = f_w(w) W, "
+                                  "f_w = -(wall_K - i w wall_B), all reduced; rotations as L0*theta"}
+            with open(os.path.join(directory, "units.json"), "w") as fh:
+                json.dump(meta, fh, indent=1)
+        self._comm.barrier()
+
+    def __repr__(self):
+        return (f"LinearModel(n_grains={self.n_grains}, n_dof={self.n_dof}, "
+                f"friction={self.friction!r}, damping={self.damping!r}, "
+                f"prestress={self.prestress}, removed_rattlers={self.removed_rattlers.size})")

@@ -1,0 +1,354 @@
+"""The contact network of a packing: who touches whom, along which normal, how deep.
+
+Pure numpy/scipy (no PETSc). A :class:`ContactNetwork` is built once from a
+:class:`~granslepc.packing.Packing` and feeds the linear model
+(:mod:`granslepc.model`). Rattlers (grains with too few contacts to be held)
+and floating clusters are found by :meth:`ContactNetwork.remove_rattlers`,
+which reports every grain it removes.
+
+Conventions (PHYSICS.md section 2)
+----------------------------------
+For a contact c between grains p = pairs[c, 0] and q = pairs[c, 1]:
+
+- the image of q that touches p sits at ``r_q + shifts[c]`` (``shifts`` is a
+  multiple of the box lengths along periodic axes, zero otherwise);
+- ``distances[c] = |r_q + shifts[c] - r_p|``, ``normals[c]`` the unit vector
+  from p to that image of q;
+- ``overlaps[c] = delta = R_p + R_q - distances[c] > 0``;
+- ``lever_arms[c] = (R_p - delta/2, R_q - delta/2)``, whose sum is the
+  distance, so a rigid rotation of the pair makes no slip.
+
+Contacts are classified by ``kind``: :data:`MOBILE_MOBILE` (0),
+:data:`MOBILE_WALL` (1, one grain fixed) and :data:`WALL_WALL` (2, both fixed:
+irrelevant to the dynamics, kept for completeness).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field, replace
+from itertools import product
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from .errors import InputError
+from .grains import Grains
+
+__all__ = ["ContactNetwork", "MOBILE_MOBILE", "MOBILE_WALL", "WALL_WALL",
+           "MAX_RELATIVE_OVERLAP", "normalize_friction"]
+
+log = logging.getLogger(__name__)
+
+MOBILE_MOBILE = 0
+MOBILE_WALL = 1
+WALL_WALL = 2
+
+#: Largest overlap accepted, as a fraction of the smaller radius of the pair.
+#: Hertz theory assumes delta << R; beyond 0.1 R the packing is not physical.
+MAX_RELATIVE_OVERLAP = 0.1
+
+#: Minimum number of contacts of a held grain (PHYSICS.md section 4): d + 1 = 4
+#: for frictionless (slip) grains, 3 for frictional (stick) grains.
+MIN_CONTACTS = {"slip": 4, "stick": 3}
+
+#: Systems with at most this many degrees of freedom get the null-space check.
+NULL_SPACE_MAX_DOF = 1500
+
+
+def normalize_friction(friction) -> str:
+    """Return "slip" or "stick", or raise InputError naming the bad value."""
+    if friction in ("slip", "stick"):
+        return friction
+    raise InputError(f"unknown friction {friction!r}: use 'slip' (frictionless, 3 dof per "
+                     f"grain) or 'stick' (perfect stick, 6 dof per grain)")
+
+
+def _readonly(a, dtype=None):
+    a = np.array(a, dtype=dtype, copy=True)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class ContactNetwork:
+    """Contacts of a packing (read-only arrays; grain indices are the packing's).
+
+    Attributes
+    ----------
+    pairs : ndarray of int64, shape (n_contacts, 2)
+        Grain indices (p, q) of each contact, p < q (p == q never occurs).
+    normals : ndarray, shape (n_contacts, 3)
+        Unit normals n from p to the touching image of q.
+    distances : ndarray, shape (n_contacts,)
+        Centre distances |r_q + shift - r_p| in m.
+    overlaps : ndarray, shape (n_contacts,)
+        Overlaps delta = R_p + R_q - distance in m (all > 0).
+    lever_arms : ndarray, shape (n_contacts, 2)
+        (R_p - delta/2, R_q - delta/2) in m.
+    shifts : ndarray, shape (n_contacts, 3)
+        Image shift of q in m (multiples of the periodic box lengths).
+    kind : ndarray of int8, shape (n_contacts,)
+        MOBILE_MOBILE, MOBILE_WALL or WALL_WALL.
+    radii : ndarray, shape (n_grains,)
+        Radii of all grains of the packing in m.
+    fixed : ndarray of bool, shape (n_grains,)
+        Wall grains.
+    grains : Grains
+        The material (for the Hertz-Mindlin constants).
+    removed : ndarray of int64
+        Grains removed from the network as rattlers (sorted packing indices);
+        their contacts are no longer listed.
+    """
+
+    pairs: np.ndarray
+    normals: np.ndarray
+    distances: np.ndarray
+    overlaps: np.ndarray
+    lever_arms: np.ndarray
+    shifts: np.ndarray
+    kind: np.ndarray
+    radii: np.ndarray
+    fixed: np.ndarray
+    grains: Grains
+    removed: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+    def __post_init__(self):
+        for name in ("pairs", "normals", "distances", "overlaps", "lever_arms", "shifts",
+                     "kind", "radii", "fixed", "removed"):
+            object.__setattr__(self, name, _readonly(getattr(self, name)))
+
+    # -- construction ------------------------------------------------------
+    @classmethod
+    def from_packing(cls, packing, *, max_relative_overlap=MAX_RELATIVE_OVERLAP) -> ContactNetwork:
+        """Find all contacts (overlapping pairs, periodic images included) of a packing.
+
+        Parameters
+        ----------
+        packing : Packing
+            Positions, radii, walls and box.
+        max_relative_overlap : float
+            Largest accepted delta / min(R_p, R_q) (default 0.1).
+
+        Returns
+        -------
+        ContactNetwork
+
+        Raises
+        ------
+        InputError
+            If two grains overlap by more than ``max_relative_overlap`` of the
+            smaller radius (the message names the first such pair).
+
+        Notes
+        -----
+        Every periodic image is searched (a cKDTree on the grains plus the thin
+        slabs of images within one contact distance of the box faces), so a pair
+        touching through two images in a narrow box gives two contacts.
+        """
+        pos = np.asarray(packing.positions, dtype=float)
+        radii = np.asarray(packing.radii, dtype=float)
+        box = np.asarray(packing.box, dtype=float)
+        periodic = np.asarray(packing.periodic, dtype=bool)
+        n = pos.shape[0]
+        cutoff = 2.0 * float(radii.max())
+        tree = cKDTree(pos)
+        pi, qi, si = [], [], []
+        axes = [(-1, 0, 1) if periodic[a] else (0,) for a in range(3)]
+        for image in product(*axes):
+            shift = np.asarray(image, dtype=float) * box
+            if image == (0, 0, 0):  # the home cell
+                pairs = tree.query_pairs(cutoff, output_type="ndarray").astype(np.int64)
+                p, q = pairs[:, 0], pairs[:, 1]
+            else:
+                moved = pos + shift
+                near = np.flatnonzero(((moved > -cutoff) & (moved < box + cutoff)).all(axis=1))
+                if near.size == 0:
+                    continue
+                hits = tree.query_ball_point(moved[near], cutoff, return_sorted=False)
+                lens = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
+                if lens.sum() == 0:
+                    continue
+                p = np.fromiter((j for h in hits for j in h), dtype=np.int64, count=lens.sum())
+                q = np.repeat(near, lens)
+                keep = p < q  # (p, q, s) and (q, p, -s) are the same contact
+                p, q = p[keep], q[keep]
+            pi.append(p)
+            qi.append(q)
+            si.append(np.broadcast_to(shift, (p.size, 3)))
+        p = np.concatenate(pi) if pi else np.zeros(0, np.int64)
+        q = np.concatenate(qi) if qi else np.zeros(0, np.int64)
+        s = np.concatenate(si) if si else np.zeros((0, 3))
+        d = pos[q] + s - pos[p]
+        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+        delta = radii[p] + radii[q] - dist
+        touch = delta > 0
+        p, q, s, d, dist, delta = p[touch], q[touch], s[touch], d[touch], dist[touch], delta[touch]
+        order = np.lexsort((s[:, 2], s[:, 1], s[:, 0], q, p))
+        p, q, s, d, dist, delta = p[order], q[order], s[order], d[order], dist[order], delta[order]
+
+        limit = max_relative_overlap * np.minimum(radii[p], radii[q])
+        bad = delta > limit
+        if bad.any():
+            c = int(np.flatnonzero(bad)[0])
+            raise InputError(
+                f"grains {p[c]} and {q[c]} overlap by {delta[c]:.4g} m, more than "
+                f"{max_relative_overlap:g} of the smaller radius ({limit[c]:.4g} m); Hertz "
+                f"contact needs delta << R ({int(bad.sum())} such contacts)")
+        fixed = np.asarray(packing.fixed, dtype=bool)
+        kind = (fixed[p].astype(np.int8) + fixed[q].astype(np.int8))
+        lever = np.stack([radii[p] - delta / 2, radii[q] - delta / 2], axis=1)
+        net = cls(pairs=np.stack([p, q], axis=1), normals=d / dist[:, None], distances=dist,
+                  overlaps=delta, lever_arms=lever, shifts=s, kind=kind, radii=radii,
+                  fixed=fixed, grains=packing.grains)
+        log.info("contact network: %d grains, %d contacts (%d mobile-mobile, %d mobile-wall)",
+                 n, net.n_contacts, int((kind == MOBILE_MOBILE).sum()),
+                 int((kind == MOBILE_WALL).sum()))
+        return net
+
+    # -- derived quantities ------------------------------------------------
+    @property
+    def n_grains(self) -> int:
+        """Number of grains of the packing (walls and removed grains included)."""
+        return self.radii.shape[0]
+
+    @property
+    def n_contacts(self) -> int:
+        """Number of contacts listed (wall-wall included)."""
+        return self.pairs.shape[0]
+
+    @property
+    def mobile(self) -> np.ndarray:
+        """Mask (n_grains,) of mobile grains still in the network (not fixed, not removed)."""
+        m = ~self.fixed
+        m[self.removed] = False
+        return m
+
+    @property
+    def coordination(self) -> np.ndarray:
+        """Contacts per grain, shape (n_grains,), wall-wall contacts not counted."""
+        used = self.kind != WALL_WALL
+        return np.bincount(self.pairs[used].ravel(), minlength=self.n_grains)
+
+    def select(self, mask) -> ContactNetwork:
+        """A network with only the contacts where ``mask`` (n_contacts,) is True."""
+        mask = np.asarray(mask, dtype=bool)
+        return replace(self, pairs=self.pairs[mask], normals=self.normals[mask],
+                       distances=self.distances[mask], overlaps=self.overlaps[mask],
+                       lever_arms=self.lever_arms[mask], shifts=self.shifts[mask],
+                       kind=self.kind[mask])
+
+    def without(self, grains) -> ContactNetwork:
+        """A network with ``grains`` (packing indices of mobile grains) removed."""
+        grains = np.unique(np.asarray(grains, dtype=np.int64))
+        if grains.size and self.fixed[grains].any():
+            raise InputError(f"cannot remove wall grains {grains[self.fixed[grains]].tolist()}")
+        gone = np.zeros(self.n_grains, dtype=bool)
+        gone[grains] = True
+        net = self.select(~gone[self.pairs].any(axis=1))
+        return replace(net, removed=np.union1d(self.removed, grains))
+
+    # -- rattlers ----------------------------------------------------------
+    def remove_rattlers(self, friction, *, null_space_check=None, allow_empty=False):
+        """Remove rattlers and floating clusters iteratively.
+
+        A mobile grain with fewer than 4 contacts (friction "slip") or fewer
+        than 3 (friction "stick") cannot be held and is removed; its neighbours
+        lose a contact, so the rule is applied until nothing changes. A
+        connected group of mobile grains with no path to a wall can move
+        rigidly and is removed whole. On small systems (at most 1500 degrees of
+        freedom, or when ``null_space_check`` is True) the stiffness matrix of
+        what remains is then checked for zero modes; the grains that carry a
+        zero mode are removed too, and the whole procedure repeats.
+
+        Parameters
+        ----------
+        friction : {"slip", "stick"}
+            Frictionless (3 dof per grain) or perfect stick (6 dof per grain).
+        null_space_check : bool or None
+            Force the dense null-space check on (True) or off (False); None
+            (default) checks when the system has at most 1500 dof.
+        allow_empty : bool
+            Return an empty network instead of raising when every grain goes
+            (to list the rattlers of a model that keeps them).
+
+        Returns
+        -------
+        network : ContactNetwork
+            The reduced network (``removed`` lists every grain removed so far).
+        removed : ndarray of int64
+            Packing indices of the grains removed by this call, sorted.
+
+        Raises
+        ------
+        InputError
+            If every mobile grain is a rattler, or if ``friction`` is unknown.
+        """
+        friction = normalize_friction(friction)
+        zmin = MIN_CONTACTS[friction]
+        net = self
+        removed = []
+        while True:
+            while True:  # coordination rule, iterated
+                z = net.coordination
+                weak = np.flatnonzero(net.mobile & (z < zmin))
+                if weak.size == 0:
+                    break
+                log.info("rattlers (< %d contacts): removing %d grains", zmin, weak.size)
+                removed.append(weak)
+                net = net.without(weak)
+            floating = net._floating_grains()
+            if floating.size:
+                log.info("floating clusters (no path to a wall): removing %d grains",
+                         floating.size)
+                removed.append(floating)
+                net = net.without(floating)
+                continue
+            if not net.mobile.any():
+                break
+            n_dof = int(net.mobile.sum()) * (3 if friction == "slip" else 6)
+            check = n_dof <= NULL_SPACE_MAX_DOF if null_space_check is None else null_space_check
+            if not check:
+                break
+            floppy = net._null_space_grains(friction)
+            if floppy.size == 0:
+                break
+            log.info("zero modes of K: removing the %d grains that carry them", floppy.size)
+            removed.append(floppy)
+            net = net.without(floppy)
+        removed = np.unique(np.concatenate(removed)) if removed else np.zeros(0, np.int64)
+        if not net.mobile.any() and not allow_empty:
+            raise InputError(f"all {int(self.mobile.sum())} mobile grains are rattlers (friction "
+                             f"{friction!r}): nothing is held by the walls")
+        if removed.size:
+            log.warning("removed %d rattler grains (friction %r): %s", removed.size, friction,
+                        removed.tolist() if removed.size <= 20 else f"{removed[:20].tolist()}...")
+        return net, removed
+
+    def _floating_grains(self) -> np.ndarray:
+        """Mobile grains in connected components that touch no wall grain."""
+        used = self.kind != WALL_WALL
+        p, q = self.pairs[used].T
+        n = self.n_grains
+        graph = coo_matrix((np.ones(p.size), (p, q)), shape=(n, n))
+        _, label = connected_components(graph, directed=False)
+        anchored = np.zeros(label.max() + 1, dtype=bool)
+        anchored[label[self.fixed]] = True
+        return np.flatnonzero(self.mobile & ~anchored[label])
+
+    def _null_space_grains(self, friction, rtol=1e-9) -> np.ndarray:
+        """Grains with weight in the null space of the mass-scaled stiffness (dense)."""
+        from scipy.linalg import eigh
+
+        from .assembly import dof_layout, scipy_stiffness
+        layout = dof_layout(self, friction)
+        K = scipy_stiffness(self, friction, layout).toarray()
+        w = 1.0 / np.sqrt(layout.mass_diagonal)
+        lam, vec = eigh(w[:, None] * K * w[None, :])
+        zero = lam <= rtol * max(lam.max(), 0.0)
+        if not zero.any():
+            return np.zeros(0, np.int64)
+        weight = (np.abs(vec[:, zero]) ** 2).sum(axis=1).reshape(-1, layout.dofs_per_grain).sum(1)
+        return layout.grain_ids[weight > 1e-6]

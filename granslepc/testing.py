@@ -1,0 +1,213 @@
+"""Packings with known answers, shared by the tests and the benchmarks.
+
+Each factory returns a :class:`Case`: the packing plus what is known exactly
+about it (PHYSICS.md section 7). All are pure numpy, no DEM needed.
+
+- :func:`grain_on_wall`: one grain resting on a wall grain under gravity, with
+  the Hertz overlap that balances its weight; k = Hertz tangent stiffness at
+  F_n = m g.
+- :func:`column_lattice`: simple-cubic columns on a wall layer with one
+  uniform prescribed overlap; frictionless, the z motion of every column is the
+  chain of N masses and springs with omega_n = 2 sqrt(k/m) sin((2n-1) pi / (2(2N+1))).
+- :func:`synthetic_packing`: a jammed-like packing of any size (a jittered fcc
+  lattice with polydisperse radii, about half the neighbour pairs touching),
+  for benchmarks and generic property tests.
+- :func:`rattler_packing`: a rigid fcc block with grains added that must be
+  removed as rattlers (zero contacts, a two-contact bridge, a grain balanced on
+  it, a floating tetrahedron), per friction model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import numpy as np
+
+from .grains import Grains
+from .packing import Packing
+
+__all__ = ["Case", "hertz_overlap", "tangent_stiffness", "chain_frequencies", "grain_on_wall",
+           "column_lattice", "synthetic_packing", "rattler_packing"]
+
+
+@dataclass(frozen=True, eq=False)
+class Case:
+    """A packing and its exact answers (SI; keys depend on the factory)."""
+
+    packing: Packing
+    expected: MappingProxyType = field(default_factory=dict)
+
+    def __post_init__(self):
+        object.__setattr__(self, "expected", MappingProxyType(dict(self.expected)))
+
+
+def hertz_overlap(force, radius, grains=Grains()):
+    """Overlap delta (m) at which two equal grains of ``radius`` press with ``force`` (N).
+
+    Inverts F = (4/3) E* sqrt(R*) delta^{3/2}, R* = radius / 2.
+    """
+    rstar = radius / 2.0
+    return (3.0 * force / (4.0 * grains.effective_young * np.sqrt(rstar))) ** (2.0 / 3.0)
+
+
+def tangent_stiffness(delta, radius, grains=Grains()):
+    """(k_n, k_t) = (2 E* a, 8 G* a), a = sqrt(R* delta), of two equal grains, in N/m."""
+    a = np.sqrt(radius / 2.0 * delta)
+    return 2.0 * grains.effective_young * a, 8.0 * grains.effective_shear * a
+
+
+def chain_frequencies(n, k, m):
+    """omega_j = 2 sqrt(k/m) sin((2j-1) pi / (2(2n+1))), j = 1..n (rad/s): n masses, wall below, top free."""
+    j = np.arange(1, n + 1)
+    return 2.0 * np.sqrt(k / m) * np.sin((2 * j - 1) * np.pi / (2 * (2 * n + 1)))
+
+
+def grain_on_wall(grains=Grains(), gravity=9.8) -> Case:
+    """One mobile grain resting on one wall grain, overlap set by its weight.
+
+    Expected: ``k`` (N/m, Hertz tangent stiffness at F_n = m g), ``k_t``,
+    ``omega`` = sqrt(k/m) (rad/s), ``mass``, ``overlap``.
+    """
+    R = grains.radius
+    m = float(grains.mass())
+    delta = hertz_overlap(m * gravity, R, grains)
+    L = 4.0 * R
+    pos = [[L / 2, L / 2, R], [L / 2, L / 2, 3 * R - delta]]
+    packing = Packing(positions=pos, radii=[R, R], fixed=[True, False], box=[L, L, 6 * R],
+                      gravity=[0.0, 0.0, -gravity], grains=grains,
+                      metadata={"case": "grain_on_wall"})
+    k, kt = tangent_stiffness(delta, R, grains)
+    return Case(packing, {"k": k, "k_t": kt, "omega": float(np.sqrt(k / m)), "mass": m,
+                          "overlap": delta})
+
+
+def column_lattice(n_layers, columns=(2, 2), overlap=1e-6, lateral_contacts=False,
+                   grains=Grains()) -> Case:
+    """Simple-cubic columns standing on a wall layer, one uniform overlap everywhere.
+
+    Parameters
+    ----------
+    n_layers : int
+        Mobile grains per column (the chain length N).
+    columns : (int, int)
+        Columns along x and y (laterally periodic box).
+    overlap : float
+        Overlap of every vertical contact, as a fraction of R.
+    lateral_contacts : bool
+        If True, neighbouring columns touch with the same overlap (a simple
+        cubic lattice, needs at least 3 columns per axis); else they are 3 R
+        apart (independent columns).
+    grains : Grains
+
+    Expected: ``k`` (N/m), ``mass``, ``omega`` (the N chain frequencies, rad/s),
+    ``overlap`` (m). Gravity is zero: the overlaps are prescribed, not balanced.
+    """
+    R = grains.radius
+    delta = overlap * R
+    d = 2 * R - delta
+    nx, ny = columns
+    if lateral_contacts and min(nx, ny) < 3:
+        raise ValueError("lateral contacts need at least 3 columns per axis")
+    a = d if lateral_contacts else 3.0 * R
+    ix, iy, iz = np.meshgrid(np.arange(nx), np.arange(ny), np.arange(n_layers + 1), indexing="ij")
+    pos = np.stack([(ix.ravel() + 0.5) * a, (iy.ravel() + 0.5) * a, R + iz.ravel() * d], axis=1)
+    fixed = iz.ravel() == 0
+    box = [nx * a, ny * a, 2 * R + n_layers * d + 2 * R]
+    packing = Packing(positions=pos, radii=np.full(len(pos), R), fixed=fixed, box=box,
+                      gravity=[0.0, 0.0, 0.0], grains=grains,
+                      metadata={"case": "column_lattice", "n_layers": int(n_layers)})
+    k, kt = tangent_stiffness(delta, R, grains)
+    m = float(grains.mass())
+    return Case(packing, {"k": k, "k_t": kt, "mass": m, "overlap": delta,
+                          "omega": chain_frequencies(n_layers, k, m)})
+
+
+def _fcc_sites(m, layers):
+    """Integer fcc sites (x, y, z), x + y + z even, 0 <= x, y < 2m, 0 <= z < layers."""
+    x, y, z = np.meshgrid(np.arange(2 * m), np.arange(2 * m), np.arange(layers), indexing="ij")
+    sites = np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
+    return sites[sites.sum(axis=1) % 2 == 0]
+
+
+def synthetic_packing(n_grains, seed=0, polydispersity=0.01, jitter=0.002, compression=0.002,
+                      grains=Grains(), wall_layers=1) -> Case:
+    """A jammed-like packing of about ``n_grains`` grains, fast to make at any size.
+
+    A laterally periodic fcc lattice (nearest-neighbour distance
+    2R (1 - compression)) whose radii are drawn uniformly in R (1 +- polydispersity)
+    and whose sites are jittered by ``jitter * R``: most neighbour pairs overlap (by
+    up to ~2 (polydispersity + compression) R), a mean coordination of about 8,
+    with a few rattlers, like a jammed packing. The lowest ``wall_layers`` layers are walls. Not in force
+    balance (it is a stand-in for assembly benchmarks and property tests).
+
+    Expected: ``n_mobile``.
+    """
+    rng = np.random.default_rng(seed)
+    R = grains.radius
+    # m x m fcc cells laterally, about as many layers as lateral sites
+    m = max(2, int(round((n_grains / 2.0) ** (1.0 / 3.0) / 2)) or 2)
+    layers = max(wall_layers + 1, int(round(n_grains / (2 * m * m))))
+    sites = _fcc_sites(m, layers)
+    s = np.sqrt(2.0) * R * (1 - compression)  # half the cubic constant: nn distance 2R(1 - c)
+    pos = (sites + 0.5) * s
+    pos[:, 2] = R * (1 + 2 * polydispersity) + sites[:, 2] * s
+    pos += rng.uniform(-jitter, jitter, pos.shape) * R
+    radii = R * (1.0 + rng.uniform(-polydispersity, polydispersity, len(pos)))
+    fixed = sites[:, 2] < wall_layers
+    box = [2 * m * s, 2 * m * s, pos[:, 2].max() + 2 * R]
+    pos[:, :2] %= box[0]
+    packing = Packing(positions=pos, radii=radii, fixed=fixed, box=box, grains=grains,
+                      metadata={"case": "synthetic", "seed": int(seed)})
+    return Case(packing, {"n_mobile": int((~fixed).sum())})
+
+
+def rattler_packing(grains=Grains(), overlap=1e-4) -> Case:
+    """An fcc block with known rattlers added on and above it.
+
+    The block (2 x 2 cubic cells laterally, 4 layers of which the lowest is the
+    wall, every nearest-neighbour pair touching with ``overlap`` R) is rigid
+    with or without friction. Added grains:
+
+    - ``zero``: floats high above, no contact;
+    - ``bridge``: sits on two touching top-layer grains (2 contacts + 1 from ``top``);
+    - ``top``: balanced on ``bridge`` only (1 contact);
+    - ``tetra``: a floating tetrahedron of 4 mutually touching grains (3 contacts
+      each, no path to a wall).
+
+    Expected: ``rattlers_slip`` and ``rattlers_stick`` (sorted packing indices
+    that must be removed) and ``rounds_stick`` (``bridge`` goes only after
+    ``top``: a cascade).
+    """
+    R = grains.radius
+    d = 2 * R * (1 - overlap / 2)  # centre distance: overlap * R
+    s = d / np.sqrt(2.0)
+    layers = 4
+    sites = _fcc_sites(2, layers)
+    pos = [(sites + 0.5) * s]
+    pos[0][:, 2] = R + sites[:, 2] * s
+    top_z = R + (layers - 1) * s
+    top = sites[:, 2] == layers - 1
+    i0 = int(np.flatnonzero(top & (sites[:, 0] == 0) & (sites[:, 1] == 1))[0])
+    p0 = pos[0][i0]
+    # the in-plane neighbour at (+1, +1) in site units: distance s sqrt(2) = d
+    h = np.sqrt(3.0) / 2.0 * d
+    bridge = p0 + [s / 2, s / 2, h]
+    top_grain = bridge + [0.0, 0.0, d]
+    zero = np.array([2 * s, 2 * s, top_z + 6 * R])
+    tet_c = np.array([2 * s, 2 * s, top_z + 12 * R])
+    e = d / np.sqrt(8.0)  # tetrahedron with edge d: vertices (+-e, +-e, +-e), even parity
+    tetra = tet_c + e * np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]])
+    extra = np.vstack([bridge, top_grain, zero, tetra])
+    allpos = np.vstack([pos[0], extra])
+    n0 = len(pos[0])
+    ib, it, iz = n0, n0 + 1, n0 + 2
+    itet = list(range(n0 + 3, n0 + 7))
+    box = [4 * s, 4 * s, tet_c[2] + 4 * R]
+    fixed = np.zeros(len(allpos), dtype=bool)
+    fixed[:n0] = sites[:, 2] == 0
+    packing = Packing(positions=allpos, radii=np.full(len(allpos), R), fixed=fixed, box=box,
+                      grains=grains, metadata={"case": "rattlers"})
+    expected = sorted([ib, it, iz, *itet])
+    return Case(packing, {"rattlers_slip": np.array(expected), "rattlers_stick": np.array(expected),
+                          "bridge": ib, "top": it, "zero": iz, "tetra": np.array(itet)})
