@@ -150,6 +150,19 @@ def test_lammps_data_malformed_values(tmp_path):
             assert word in error_text(excinfo), (word, error_text(excinfo))
 
 
+def test_lammps_data_type_labels(tmp_path):
+    text = data_text().replace("\n\nAtoms", "\n\nAtom Type Labels\n\n1 grain\n2 wall\n\nAtoms")
+    text = text.replace(f"\n1 2 {DIAM[0]!r}", f"\n1 wall {DIAM[0]!r}")  # a type by its label
+    path = write(tmp_path / "labels.data", text)
+    assert read_lammps_data(path, fixed_types=("wall",)).fixed.tolist() == [True] + [False] * 4
+    assert read_lammps_data(path, fixed_types=2) == read_lammps_data(path, fixed_types=("wall",))
+    with pytest.raises(InputError, match=r"type label\(s\) \['walls'\] .*labels: \['grain', "):
+        read_lammps_data(path, fixed_types=("walls",))
+    with pytest.raises(PackingFileError, match=r"line 18: expected an integer atom-type or a "
+                                               r"label .*, got 'rock'"):
+        read_lammps_data(write(tmp_path / "rock.data", text.replace("\n1 wall", "\n1 rock")))
+
+
 def test_lammps_data_outside_box_and_unknown_fixed_type(tmp_path):
     text = data_text().replace(f"{XYZ[1, 2]!r} 0 1 0", f"{HI[2] + 1e-3!r} 0 1 0")
     with pytest.raises(InputError, match=r"line 15: atom 2 .* outside the box"):

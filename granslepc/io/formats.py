@@ -334,13 +334,32 @@ def _length_scale_arg(length_scale):
     return float(length_scale)
 
 
-def _fixed_types_arg(fixed_types):
+def _fixed_types_arg(fixed_types, labels=False):
+    """Validate ``fixed_types``: atom types (int), or type labels (str) where ``labels``."""
+    if isinstance(fixed_types, (str, int, np.integer)):
+        fixed_types = (fixed_types,)
     try:
-        values = tuple(int(t) for t in fixed_types)
+        values = tuple(t if labels and isinstance(t, str) else int(t) for t in fixed_types)
     except (TypeError, ValueError):
-        raise InputError(f"fixed_types must be a sequence of atom types (integers), "
+        what = "integers or type labels" if labels else "integers"
+        raise InputError(f"fixed_types must be a sequence of atom types ({what}), "
                          f"got {fixed_types!r}") from None
     return values
+
+
+def _types(path, tokens, linenos, labels):
+    """Numeric atom types of the str column ``tokens``, type labels mapped by ``labels``."""
+    unique, inverse = np.unique(tokens, return_inverse=True)
+    numeric = np.empty(len(unique), dtype=np.int64)
+    for k, token in enumerate(unique):  # one step per distinct type, not per atom
+        if token in labels:
+            numeric[k] = labels[token]
+        else:
+            i = int(np.flatnonzero(inverse == k)[0])
+            numeric[k] = _number(path, linenos[i], token, int,
+                                 "an integer atom-type or a label of the Atom Type Labels "
+                                 "section")
+    return numeric[inverse]
 
 
 def _one_density(path, rho, ids, linenos):
@@ -425,7 +444,8 @@ def _wrap(pos, box, periodic):
 _SPHERE_COLUMNS = "atom-ID atom-type diameter density x y z [nx ny nz]"
 _BOUNDS = {"xlo xhi": 0, "ylo yhi": 1, "zlo zhi": 2}
 _SECTIONS = {"Atoms", "Velocities", "Masses", "Ellipsoids", "Lines", "Triangles", "Bodies",
-             "Bonds", "Angles", "Dihedrals", "Impropers"}
+             "Bonds", "Angles", "Dihedrals", "Impropers", "Atom Type Labels", "Bond Type Labels",
+             "Angle Type Labels", "Dihedral Type Labels", "Improper Type Labels"}
 
 
 def _is_section(keyword):
@@ -453,8 +473,10 @@ def read_lammps_data(path, *, grains=None, fixed_types=(), gravity=_DEFAULT_GRAV
     grains : Grains, optional
         Material (default ``Grains()``). Its density is replaced by the one
         density all atoms share (the metadata key ``density_source`` says so).
-    fixed_types : sequence of int
-        Atom types of the wall grains (``Packing.fixed``).
+    fixed_types : sequence of int or str
+        Atom types of the wall grains (``Packing.fixed``), as numbers or as
+        labels of an ``Atom Type Labels`` section (which also lets the Atoms
+        section name types by label).
     gravity : array_like, shape (3,)
         Gravitational acceleration in m/s^2 (data files do not store it).
     periodic : sequence of 3 bool, optional
@@ -479,8 +501,8 @@ def read_lammps_data(path, *, grains=None, fixed_types=(), gravity=_DEFAULT_GRAV
         atoms outside the box, a ``fixed_types`` entry no atom has.
     """
     return _on_root(comm, lambda: _read_lammps_data(
-        Path(path), grains=grains, fixed_types=_fixed_types_arg(fixed_types), gravity=gravity,
-        periodic=_periodic_arg(periodic, _DEFAULT_PERIODIC),
+        Path(path), grains=grains, fixed_types=_fixed_types_arg(fixed_types, labels=True),
+        gravity=gravity, periodic=_periodic_arg(periodic, _DEFAULT_PERIODIC),
         length_scale=_length_scale_arg(length_scale)))
 
 
@@ -531,7 +553,7 @@ def _read_lammps_data(path, *, grains, fixed_types, gravity, periodic, length_sc
         raise InputError(f"{path}: the header declares {n} atoms; a packing needs at least one")
 
     # Sections: keyword line, then data lines up to the next keyword.
-    atoms = None
+    atoms, labels = None, {}
     while i < len(lines):
         raw = lines[i]
         text, _, comment = raw.partition("#")
@@ -543,6 +565,13 @@ def _read_lammps_data(path, *, grains, fixed_types, gravity, periodic, length_sc
         i = start
         while i < len(lines) and not (lines[i].split("#", 1)[0].strip()[:1].isalpha()):
             i += 1
+        if keyword == "Atom Type Labels":
+            for k in range(start, i):
+                tokens = lines[k].split("#", 1)[0].split()
+                if tokens:
+                    if len(tokens) != 2:
+                        raise _malformed(path, k + 1, "'type label'", lines[k])
+                    labels[tokens[1]] = _number(path, k + 1, tokens[0], int, "'type label'")
         if keyword != "Atoms":
             continue
         if atoms is not None:
@@ -571,12 +600,17 @@ def _read_lammps_data(path, *, grains, fixed_types, gravity, periodic, length_sc
     table = _table(path, [t for _, t in atoms], linenos, (7, 10),
                    f"an atom line '{_SPHERE_COLUMNS}'")
     ids = _column(path, table, 0, int, linenos, "an integer atom-ID")
-    types = _column(path, table, 1, int, linenos, "an integer atom-type")
+    types = _types(path, table[:, 1], linenos, labels)
     diameters = _column(path, table, 2, float, linenos, "a diameter")
     rho = _column(path, table, 3, float, linenos, "a density")
     positions = np.stack([_column(path, table, j, float, linenos, "a coordinate")
                           for j in (4, 5, 6)], axis=1)
     density = _one_density(path, rho, ids, linenos)
+    unknown = [t for t in fixed_types if isinstance(t, str) and t not in labels]
+    if unknown:
+        raise InputError(f"{path}: fixed_types names type label(s) {unknown} that the Atom Type "
+                         f"Labels section does not define (labels: {sorted(labels) or 'none'})")
+    fixed_types = tuple(labels[t] if isinstance(t, str) else t for t in fixed_types)
     return _lammps_packing(
         path, ids=ids, types=types, radii=0.5 * diameters, positions=positions, lo=lo, hi=hi,
         linenos=linenos, periodic=periodic, grains=grains, density=density,
