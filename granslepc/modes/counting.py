@@ -1,0 +1,165 @@
+"""Independent counts of the modes in a window ``a <= Re omega <= b`` (0 < a < b).
+
+Two counts, neither using the computed eigenpairs:
+
+``inertia`` (exact, proportional damping ``B = xi K`` only)
+    Each undamped ``omega_0^2`` (eigenvalue of (K, M)) gives one mode with
+    ``Re omega = f(omega_0) = omega_0 sqrt(1 - (xi omega_0 / 2)^2) > 0`` if
+    ``omega_0 < 2/xi`` (PHYSICS.md 5). ``f(omega_0) = r`` for
+    ``omega_0^2 = s_-+(r) = (2/xi^2)(1 -+ sqrt(1 - xi^2 r^2))`` (``r < 1/xi``),
+    so the window is one or two intervals of ``omega_0^2``, counted by
+    Sylvester's law of inertia: the number of eigenvalues of (K, M) below s is
+    the number of negative pivots of an LDL^T of ``K - s M``. Exact in exact
+    arithmetic; numerically exact unless an ``omega_0^2`` lies within roundoff
+    of an interval end. Dense LDL^T (Bunch-Kaufman) on rank 0: n <= 8000.
+
+``contour`` (general damping)
+    The argument principle: the number of zeros of ``det P`` inside a
+    rectangle ``[a, b] x [-beta/2 - h, h]`` is the winding number of
+    ``det P(z)`` along its boundary. ``beta = ||B||_2 / lambda_min(M)`` bounds
+    ``-Im omega`` times 2 for every mode with Re omega != 0 (see
+    ``QuadraticEigenproblem.damping_bound``), and no mode has Im omega > 0
+    when B and K are positive semidefinite, so the rectangle holds exactly the
+    window's modes. The phase of ``det P(z)`` comes from a sparse LU (SuperLU,
+    rank 0) as the sum of the arguments of U's diagonal plus the permutation
+    signs; the boundary is sampled adaptively until every step changes the
+    phase by less than 0.4 rad and agrees with its two halves. Valid when B, K
+    are positive semidefinite and no eigenvalue lies within about 1e-9 |z| of
+    the boundary (then the refinement cap is hit and an error names it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from ..errors import AccuracyError, InputError
+
+__all__ = ["inertia_count", "contour_count"]
+
+
+def _below(K, M, s: float) -> int:
+    """Number of eigenvalues of (K, M) below s, by the inertia of K - s M (dense LDL^T)."""
+    A = (K - s * M).toarray()
+    _, D, _ = sla.ldl(A, lower=True, hermitian=True, check_finite=False)
+    # D is block diagonal with 1x1 and 2x2 blocks; count negative eigenvalues blockwise
+    n = D.shape[0]
+    neg, i = 0, 0
+    while i < n:
+        if i + 1 < n and D[i + 1, i] != 0:
+            neg += int(np.sum(np.linalg.eigvalsh(D[i:i + 2, i:i + 2]) < 0))
+            i += 2
+        else:
+            neg += int(D[i, i] < 0)
+            i += 1
+    return neg
+
+
+def inertia_count(M, K, xi: float, a: float, b: float) -> int:
+    """Number of modes with Re omega in [a, b] for ``B = xi K`` (problem units).
+
+    M, K : scipy sparse (n, n); 0 < a < b. See the module docstring.
+    """
+    if K.shape[0] > 8000:
+        raise InputError("the inertia count is dense (n <= 8000); use the contour count")
+    if xi == 0:
+        intervals = [(a * a, b * b)]
+    else:
+        def s(r, sign):
+            return (2.0 / xi**2) * (1.0 + sign * np.sqrt(max(0.0, 1.0 - (xi * r) ** 2)))
+        if a * xi >= 1:
+            return 0
+        if b * xi >= 1:
+            intervals = [(s(a, -1), s(a, +1))]
+        else:
+            intervals = [(s(a, -1), s(b, -1)), (s(b, +1), s(a, +1))]
+    return sum(_below(K, M, hi) - _below(K, M, lo) for lo, hi in intervals)
+
+
+def _parity(perm: np.ndarray) -> int:
+    """(-1)^(n - number of cycles) of a permutation, by pointer jumping."""
+    n = len(perm)
+    label = np.arange(n)
+    q = np.asarray(perm)
+    for _ in range(int(np.ceil(np.log2(max(n, 2)))) + 1):
+        label = np.minimum(label, label[q])
+        q = q[q]
+    cycles = len(np.unique(label))
+    return 1 if (n - cycles) % 2 == 0 else -1
+
+
+def _phase(M, B, K, z: complex) -> float:
+    P = (z * z) * M + (1j * z) * B - K
+    lu = spla.splu(sp.csc_matrix(P), permc_spec="COLAMD")
+    d = lu.U.diagonal()
+    if np.any(d == 0) or not np.all(np.isfinite(d)):
+        raise _Singular(z)
+    sign = _parity(lu.perm_r) * _parity(lu.perm_c)
+    ang = float(np.sum(np.angle(d)))
+    if sign < 0:
+        ang += np.pi
+    return ang
+
+
+class _Singular(Exception):
+    pass
+
+
+def _wrap(x: float) -> float:
+    return (x + np.pi) % (2 * np.pi) - np.pi
+
+
+def contour_count(M, B, K, a: float, b: float, beta: float, *, max_points=20000) -> int:
+    """Winding number of det P along ``[a, b] x [-beta/2 - h, h]`` (problem units).
+
+    M, B, K : scipy sparse (n, n). See the module docstring for validity.
+    """
+    h = 0.05 * (b - a) + 1e-3 * b
+    lo, hi = -0.5 * beta * (1 + 1e-6) - h, h
+    corners = [complex(a, hi), complex(a, lo), complex(b, lo), complex(b, hi)]
+    scale = max(abs(c) for c in corners)
+    cache = {}
+    budget = [max_points]
+
+    def phase(z):
+        if z not in cache:
+            budget[0] -= 1
+            if budget[0] < 0:
+                raise AccuracyError(
+                    f"window count: more than {max_points} determinant evaluations on the "
+                    f"contour around Re omega in [{a:.6g}, {b:.6g}]; an eigenvalue lies "
+                    "(almost) on the window edge: move the window ends slightly")
+            try:
+                cache[z] = _phase(M, B, K, z)
+            except _Singular:
+                raise AccuracyError(f"window count: P is singular at {z:.6g} on the contour; "
+                                    "move the window ends slightly") from None
+        return cache[z]
+
+    total = 0.0
+    for k in range(4):  # counter-clockwise: down the left edge, right, up, back left
+        z1, z2 = corners[k], corners[(k + 1) % 4]
+        m = 16
+        nodes = [z1 + (z2 - z1) * t for t in np.linspace(0.0, 1.0, m + 1)]
+        stack = [(nodes[i], nodes[i + 1]) for i in range(m)][::-1]
+        while stack:
+            p, q = stack.pop()
+            mid = 0.5 * (p + q)
+            d = _wrap(phase(q) - phase(p))
+            d1 = _wrap(phase(mid) - phase(p))
+            d2 = _wrap(phase(q) - phase(mid))
+            if abs(d1) < 0.4 and abs(d2) < 0.4 and abs(d1 + d2 - d) < 1e-6:
+                total += d1 + d2
+            else:
+                if abs(q - p) < 1e-9 * scale:
+                    raise AccuracyError(
+                        f"window count: an eigenvalue lies within {1e-9 * scale:.2e} of the "
+                        f"contour near {mid:.6g}; move the window ends slightly")
+                stack.append((mid, q))
+                stack.append((p, mid))
+    count = total / (2 * np.pi)
+    if abs(count - round(count)) > 0.05:
+        raise AccuracyError(f"window count: winding number {count:.4f} is not an integer")
+    return int(round(count))

@@ -1,0 +1,223 @@
+"""SLEPc PEP with shift-and-invert for ``(omega^2 M + i omega B - K) x = 0``.
+
+:class:`PEPSolver` owns one ``SLEPc.PEP`` and can be reused with new
+operators, a new target and an initial space (continuation in xi). Defaults,
+all set explicitly (SLEPc 3.18 and later read omitted arguments differently):
+
+- type TOAR on the omega-form ``[-K, iB, M]``, problem type GENERAL; STOAR
+  runs on the real symmetric lambda-form ``[K, B, M]`` (``omega = i lambda``,
+  problem type HERMITIAN), the only form in which its symmetric Lanczos applies;
+- ST sinvert at the target, KSP preonly + LU (MUMPS in parallel, PETSc's LU
+  serially); JD gets ST precond with the same LU as preconditioner;
+- scaling PEP_SCALE_SCALAR with ``alpha = sqrt(||K||_2 / ||M||_2)`` (Fan,
+  Lin, Van Dooren), relative convergence test, refinement NONE (granslepc
+  refines itself, see :mod:`granslepc.modes.refine`; slepc4py 3.18's
+  ``setRefine`` without a scheme would ask for MBE);
+- ``which = TARGET_MAGNITUDE``.
+
+Every option can be overridden with the solver's prefix (``-gs_modes_pep_type
+qarnoldi``, ``-gs_modes_st_pc_factor_mat_solver_type mumps``); the command
+line wins over ``solver_parameters``.
+
+Known traps handled here: ``PEPSetTarget`` alone does not reset a solved PEP,
+so every solve calls ``setOperators`` again; TOAR uses only the first two
+vectors of an initial space, so only those are passed.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from .._petsc import PETSc, SLEPc
+from ..errors import ConvergenceError, InputError
+from .options import OptionsManager
+
+__all__ = ["PEPSolver", "PEP_TYPES"]
+
+log = logging.getLogger(__name__)
+
+PEP_TYPES = ("toar", "stoar", "qarnoldi", "linear", "jd")
+
+
+class PEPSolver:
+    """Reusable shift-and-invert PEP solver of one :class:`QuadraticEigenproblem`.
+
+    Parameters
+    ----------
+    problem : QuadraticEigenproblem
+    options_prefix : str
+        Non-empty PETSc options prefix.
+    solver_parameters : dict, optional
+        Options without the prefix, e.g. ``{"pep_type": "qarnoldi", "pep_max_it": 300}``.
+
+    Collective on problem.comm.
+    """
+
+    def __init__(self, problem, *, options_prefix="gs_modes_", solver_parameters=None):
+        self.options = OptionsManager(solver_parameters, options_prefix)
+        self.problem = problem
+        self.pep = None
+        self.last_options = {}
+
+    def set_problem(self, problem):
+        """Use new operators (same size and layout) in the next solve."""
+        if problem.n != self.problem.n:
+            raise InputError("PEPSolver.set_problem: the new problem has another size")
+        self.problem = problem
+
+    @property
+    def pep_type(self) -> str:
+        """The PEP type the next solve uses (command line first)."""
+        t = str(self.options.value("pep_type", "toar")).lower()
+        if t not in PEP_TYPES:
+            raise InputError(f"pep_type {t!r} is not one of {', '.join(PEP_TYPES)} "
+                             f"(option -{self.options.prefix}pep_type)")
+        return t
+
+    def _configure(self, target: complex, nev: int, tol: float, max_it: int,
+                   initial_space=None):
+        prob = self.problem
+        comm = prob.comm
+        ptype = self.pep_type
+        lam_form = ptype == "stoar"
+        if self.pep is None:
+            self.pep = SLEPc.PEP().create(comm)
+            self.pep.setOptionsPrefix(self.options.prefix)
+        pep = self.pep
+        ops = list(prob.lambda_coefficients if lam_form else prob.coefficients)
+        pep.setOperators(ops)  # also resets a solved PEP
+        pep.setType(ptype)
+        pep.setProblemType(SLEPc.PEP.ProblemType.HERMITIAN if lam_form
+                           else SLEPc.PEP.ProblemType.GENERAL)
+        n = prob.n
+        ncv = min(2 * n, max(2 * nev + 1, nev + 15))
+        pep.setDimensions(nev=nev, ncv=ncv, mpd=ncv)
+        pep.setTolerances(tol=tol, max_it=max_it)
+        pep.setConvergenceTest(SLEPc.PEP.Conv.REL)
+        nM, _, nK = prob.norms
+        alpha = float(np.sqrt(nK / nM)) if nK > 0 else 1.0
+        sigma = -1j * target if lam_form else target
+        pep.setScale(SLEPc.PEP.Scale.SCALAR, alpha=alpha, Dl=None, Dr=None, its=5,
+                     lbda=float(abs(target)) if target != 0 else 1.0)
+        pep.setRefine(SLEPc.PEP.Refine.NONE, npart=1, tol=tol, its=1,
+                      scheme=SLEPc.PEP.RefineScheme.SCHUR)
+        pep.setTarget(sigma)
+        pep.setWhichEigenpairs(SLEPc.PEP.Which.TARGET_MAGNITUDE)
+        st = pep.getST()
+        ksp = st.getKSP()
+        pc = ksp.getPC()
+        if ptype == "jd":
+            st.setType(SLEPc.ST.Type.PRECOND)
+            ksp.setType(PETSc.KSP.Type.PREONLY)
+        else:
+            st.setType(SLEPc.ST.Type.SINVERT)
+            ksp.setType(PETSc.KSP.Type.PREONLY)
+        pc.setType(PETSc.PC.Type.LU)
+        pc.setFactorSolverType("mumps" if comm.size > 1 else "petsc")
+        if ptype == "linear":
+            pep.setLinearExplicitMatrix(False)
+        if initial_space is not None and len(initial_space):
+            pep.setInitialSpace(list(initial_space)[:2])
+        with self.options.inserted_options():
+            pep.setFromOptions()
+        return lam_form
+
+    def solve(self, target: complex, nev: int, *, tol=1e-10, max_it=None,
+              initial_space=None):
+        """Converged eigenpairs near ``target`` (problem units).
+
+        Parameters
+        ----------
+        target : complex
+            Shift and target, problem units.
+        nev : int
+            Number of eigenpairs wanted (SLEPc may return more).
+        tol : float
+            SLEPc relative tolerance.
+        max_it : int, optional
+            Maximum restarts (default max(100, 10 nev)).
+        initial_space : list of PETSc.Vec, optional
+            Only the first two are used (TOAR).
+
+        Returns
+        -------
+        omega : (nconv,) complex, problem units
+        X_local : (n_local, nconv) complex, unit 2-norm columns
+
+        Raises
+        ------
+        ConvergenceError
+            Fewer than ``nev`` pairs converged; names the options to change.
+        InputError
+            The target is (numerically) an eigenvalue: P(target) is singular.
+
+        Collective on problem.comm.
+        """
+        prob = self.problem
+        max_it = int(max_it or max(100, 10 * nev))
+        lam_form = self._configure(target, nev, tol, max_it, initial_space)
+        pep = self.pep
+        with self.options.inserted_options():
+            try:
+                pep.setUp()
+            except PETSc.Error as exc:
+                raise InputError(
+                    f"the shift-and-invert factorization of P({target:.6g}) failed ({exc}); "
+                    "the target is (numerically) an eigenvalue, e.g. a zero mode of rattlers "
+                    "or floppy motions at omega = 0: choose a target away from it") from None
+            self._check_shift(target)
+            pep.solve()
+            self.last_options = self.options.used_options()
+            self.last_options.update({f"{self.options.prefix}pep_type": pep.getType(),
+                                      f"{self.options.prefix}pep_tol": repr(tol)})
+        nconv = pep.getConverged()
+        reason = pep.getConvergedReason()
+        if nconv < nev:
+            its = pep.getIterationNumber()
+            raise ConvergenceError(
+                f"SLEPc PEP ({pep.getType()}) converged {nconv} of {nev} eigenpairs near "
+                f"{target:.6g} in {its} iterations (reason {reason}); raise "
+                f"-{self.options.prefix}pep_max_it (now {max_it}) or "
+                f"-{self.options.prefix}pep_ncv, or loosen tol (now {tol:.1e})")
+        omega = np.empty(nconv, dtype=complex)
+        r0, r1 = prob.ownership_range
+        X = np.empty((r1 - r0, nconv), dtype=complex)
+        mpi = prob.comm.tompi4py()
+        xr = prob.M.createVecRight()
+        for i in range(nconv):
+            val = pep.getEigenpair(i, xr)
+            omega[i] = 1j * val if lam_form else val
+            x = xr.getArray()
+            X[:, i] = x / np.sqrt(mpi.allreduce(np.sum(np.abs(x) ** 2)))
+        xr.destroy()
+        return omega, X
+
+    def _check_shift(self, target):
+        """Raise if P(target) is numerically singular: ||P|| ||P^-1 b|| / ||b|| > 1e-3/eps."""
+        st = self.pep.getST()
+        if st.getType() != SLEPc.ST.Type.SINVERT:
+            return
+        ksp = st.getKSP()
+        A = ksp.getOperators()[0]
+        b, y = A.createVecs()
+        b.setRandom()
+        try:
+            ksp.solve(b, y)
+        except PETSc.Error:
+            y.set(np.inf)
+        ratio = y.norm() * A.norm(PETSc.NormType.INFINITY) / b.norm()
+        b.destroy()
+        y.destroy()
+        if not np.isfinite(ratio) or ratio > 1e-3 / np.finfo(float).eps:
+            raise InputError(
+                f"P({target:.6g}) is numerically singular (condition > {ratio:.1e}): the "
+                "target coincides with an eigenvalue, e.g. a zero mode (rattlers, floppy "
+                "motions at omega = 0). Choose a target away from it")
+
+    def destroy(self):
+        """Free the SLEPc object."""
+        if self.pep is not None:
+            self.pep.destroy()
+            self.pep = None

@@ -1,0 +1,152 @@
+"""Backward errors of eigenpairs and their Newton refinement.
+
+The backward error of an approximate pair (w, x) of ``P(w) = w^2 M + i w B - K``
+(Tisseur 2000, Thm. 1, with 2-norm weights) is
+
+    eta(w, x) = ||P(w) x||_2 / ((|w|^2 ||M||_2 + |w| ||B||_2 + ||K||_2) ||x||_2),
+
+the smallest relative perturbation of the coefficients, each measured in its
+2-norm, that makes (w, x) exact. Everything here works on the rows a rank
+owns; results are identical on every rank.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from .._petsc import PETSc
+
+__all__ = ["backward_errors", "refine_pairs", "local_dense"]
+
+log = logging.getLogger(__name__)
+
+
+def local_dense(problem, X_local: np.ndarray) -> PETSc.Mat:
+    """A distributed dense Mat whose local rows are X_local (n_local, k)."""
+    n = problem.n
+    r0, r1 = problem.ownership_range
+    k = X_local.shape[1]
+    X = np.asfortranarray(X_local, dtype=PETSc.ScalarType)
+    mat = PETSc.Mat().createDense(size=((r1 - r0, n), (PETSc.DECIDE, k)), array=X,
+                                  comm=problem.comm)
+    mat.assemble()
+    return mat
+
+
+def _apply(A: PETSc.Mat, X: PETSc.Mat) -> np.ndarray:
+    Y = A.matMult(X)
+    out = np.array(Y.getDenseArray())
+    Y.destroy()
+    return out
+
+
+def residuals(problem, omega: np.ndarray, X_local: np.ndarray) -> np.ndarray:
+    """Local rows of ``P(w_j) x_j`` for every column j, (n_local, k). Collective."""
+    if X_local.shape[1] == 0:
+        return np.zeros_like(X_local)
+    X = local_dense(problem, X_local)
+    MX, BX, KX = (_apply(A, X) for A in (problem.M, problem.B, problem.K))
+    X.destroy()
+    return MX * omega**2 + BX * (1j * omega) - KX
+
+
+def backward_errors(problem, omega: np.ndarray, X_local: np.ndarray) -> np.ndarray:
+    """Backward error eta (module docstring) of each pair, (k,). Collective.
+
+    Parameters
+    ----------
+    problem : QuadraticEigenproblem
+    omega : (k,) complex
+        Eigenvalues in problem units.
+    X_local : (n_local, k) complex
+        Local rows of the eigenvectors.
+    """
+    omega = np.asarray(omega, dtype=complex)
+    if len(omega) == 0:
+        return np.zeros(0)
+    mpi = problem.comm.tompi4py()
+    R = residuals(problem, omega, X_local)
+    rn = np.sqrt(mpi.allreduce(np.sum(np.abs(R) ** 2, axis=0)))
+    xn = np.sqrt(mpi.allreduce(np.sum(np.abs(X_local) ** 2, axis=0)))
+    nM, nB, nK = problem.norms
+    aw = np.abs(omega)
+    return rn / ((aw**2 * nM + aw * nB + nK) * xn)
+
+
+def _rayleigh(problem, w, x_local, mpi):
+    """Root nearest w of ``x^T P(z) x = 0`` (complex-symmetric Rayleigh functional)."""
+    X = local_dense(problem, x_local[:, None])
+    m, b, k = (complex(mpi.allreduce(np.sum(x_local * _apply(A, X)[:, 0]))) for A in
+               (problem.M, problem.B, problem.K))
+    X.destroy()
+    scale = abs(m) * abs(w) ** 2 + abs(b) * abs(w) + abs(k)
+    if abs(m) * abs(w) ** 2 <= 1e-8 * scale:  # x^T M x ~ 0: keep w (inverse iteration only)
+        return w
+    roots = np.roots([m, 1j * b, -k])
+    return complex(roots[np.argmin(np.abs(roots - w))])
+
+
+def refine_pairs(problem, omega, X_local, *, target, max_it=6, which=None):
+    """Newton-type refinement of the pairs whose backward error exceeds ``target``.
+
+    Each step: w <- root nearest w of the complex-symmetric Rayleigh functional
+    ``x^T P(w) x = 0`` (M, B, K symmetric, so the left eigenvector is conj(x)),
+    then one step of nonlinear inverse iteration ``x <- P(w)^-1 P'(w) x`` with an
+    LU of P(w) (MUMPS, which pivots). Locally cubic for simple eigenvalues.
+
+    Returns
+    -------
+    omega, X_local, eta : refined copies (the other pairs untouched).
+
+    Collective on problem.comm.
+    """
+    omega = np.array(omega, dtype=complex)
+    X_local = np.array(X_local, dtype=complex)
+    eta = backward_errors(problem, omega, X_local)
+    todo = np.flatnonzero(eta > target) if which is None else np.asarray(which)
+    if len(todo) == 0:
+        return omega, X_local, eta
+    mpi = problem.comm.tompi4py()
+    log.info("refining %d pair(s) with backward error above %.1e", len(todo), target)
+    ksp = PETSc.KSP().create(problem.comm)
+    ksp.setType(PETSc.KSP.Type.PREONLY)
+    pc = ksp.getPC()
+    pc.setType(PETSc.PC.Type.LU)
+    # MUMPS also serially: P(w) is nearly singular by design and PETSc's own LU
+    # does not pivot
+    pc.setFactorSolverType("mumps")
+    for j in todo:
+        w, x = omega[j], X_local[:, j].copy()
+        best = (eta[j], w, x.copy())
+        for _ in range(max_it):
+            w = _rayleigh(problem, w, x, mpi)
+            e = backward_errors(problem, np.array([w]), x[:, None])[0]
+            if e < best[0]:
+                best = (e, w, x.copy())
+            if e <= target:
+                break
+            P = problem.evaluate(w)
+            D = problem.derivative(w)
+            ksp.setOperators(P)
+            rhs, sol = D.createVecs()
+            xv = D.createVecRight()
+            xv.setArray(x)
+            D.mult(xv, rhs)
+            try:
+                ksp.solve(rhs, sol)
+            except PETSc.Error:
+                break  # P(w) exactly singular: w is as good as it gets
+            if ksp.getConvergedReason() < 0:
+                break
+            y = sol.getArray().copy()
+            ny = np.sqrt(mpi.allreduce(np.sum(np.abs(y) ** 2)))
+            if not np.isfinite(ny) or ny == 0:
+                break
+            x = y / ny
+            for obj in (P, D, rhs, sol, xv):
+                obj.destroy()
+        eta[j], omega[j], X_local[:, j] = best
+    ksp.destroy()
+    return omega, X_local, eta

@@ -1,0 +1,136 @@
+"""The paper's state-space cross-check: ``A = [[0, I], [-M^-1 K, -M^-1 B]]`` with SLEPc EPS.
+
+``y = [x, xdot]``, ``ydot = A y`` (Meirovitch); ``A y = lambda y`` and
+``omega = i lambda``. The state is stored interleaved (state dof ``2i`` is
+``x_i``, ``2i + 1`` is ``xdot_i``) so every rank owns the states of its own
+rows. For a non-diagonal M the equivalent pencil
+``([[0, I], [-K, -B]], [[I, 0], [0, M]])`` is solved instead (same
+eigenvalues, no inverse formed).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .._petsc import PETSc, SLEPc
+from ..errors import ConvergenceError, InputError
+from ..problem import _local_csr
+from .options import OptionsManager
+
+__all__ = ["solve_state_space", "state_space_matrix"]
+
+
+def _interleave(blocks, nl, n):
+    """Local rows (2 n_local, 2n) of a 2x2 block matrix in interleaved order.
+
+    blocks : dict {(block_row, block_col): (n_local, n) sparse}.
+    """
+    rows, cols, vals = [], [], []
+    for (ro, co), blk in blocks.items():
+        c = blk.tocoo()
+        rows.append(2 * c.row + ro)
+        cols.append(2 * c.col + co)
+        vals.append(c.data)
+    A = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(2 * nl, 2 * n))
+    A.sort_indices()
+    return A
+
+
+def _petsc_from_local(A, n, comm):
+    nl = A.shape[0]
+    mat = PETSc.Mat().createAIJ(size=((nl, 2 * n), (nl, 2 * n)), comm=comm,
+                                csr=(A.indptr.astype(PETSc.IntType),
+                                     A.indices.astype(PETSc.IntType),
+                                     A.data.astype(PETSc.ScalarType)))
+    mat.assemble()
+    return mat
+
+
+def state_space_matrix(problem):
+    """``(A, E)``: the state matrix (E None for diagonal M) or the pencil. Collective."""
+    n = problem.n
+    r0, r1 = problem.ownership_range
+    nl = r1 - r0
+    K, B, M = (_local_csr(X) for X in (problem.K, problem.B, problem.M))
+    eye = sp.csr_matrix((np.ones(nl), (np.arange(nl), np.arange(r0, r1))), shape=(nl, n))
+    if problem.mass_is_diagonal:
+        minv = sp.diags(1.0 / problem.M.getDiagonal().getArray().real)
+        A = _interleave({(0, 1): eye, (1, 0): -minv @ K, (1, 1): -minv @ B}, nl, n)
+        return _petsc_from_local(A, n, problem.comm), None
+    A = _interleave({(0, 1): eye, (1, 0): -K, (1, 1): -B}, nl, n)
+    E = _interleave({(0, 0): eye, (1, 1): M}, nl, n)
+    return _petsc_from_local(A, n, problem.comm), _petsc_from_local(E, n, problem.comm)
+
+
+def solve_state_space(problem, *, nev, target, tol=1e-10, vectors=True,
+                      options_prefix="gs_ss_", solver_parameters=None,
+                      on_inaccurate="raise"):
+    """Modes from the state-space matrix with SLEPc EPS (Krylov-Schur, shift-and-invert).
+
+    Parameters
+    ----------
+    problem : QuadraticEigenproblem
+    nev : int
+        Eigenvalues of A nearest the target (both mirror halves count), at most 2n.
+    target : float or complex
+        rad/s; the EPS target is ``lambda_t = -i target / frequency_unit``.
+    tol, vectors, options_prefix, solver_parameters, on_inaccurate
+        As in :func:`solve_modes` (EPS options, e.g. ``-gs_ss_eps_type``).
+
+    Returns
+    -------
+    ModeSet
+        The full set found (``is_half`` False), method "statespace", vectors the
+        x-block of the state vectors; backward errors for the quadratic problem.
+
+    Collective on problem.comm.
+    """
+    from .solve import finalize
+
+    n = problem.n
+    if not 1 <= nev <= 2 * n:
+        raise InputError(f"nev must be in [1, 2n = {2 * n}], got {nev}")
+    manager = OptionsManager(solver_parameters, options_prefix)
+    A, E = state_space_matrix(problem)
+    lam_t = -1j * complex(target) / problem.frequency_unit
+    eps = SLEPc.EPS().create(problem.comm)
+    eps.setOptionsPrefix(manager.prefix)
+    eps.setOperators(A, E)
+    eps.setProblemType(SLEPc.EPS.ProblemType.NHEP if E is None else SLEPc.EPS.ProblemType.GNHEP)
+    eps.setType(SLEPc.EPS.Type.KRYLOVSCHUR)
+    ncv = min(2 * n, max(2 * nev + 1, nev + 15))
+    eps.setDimensions(nev=nev, ncv=ncv, mpd=ncv)
+    eps.setTolerances(tol=tol, max_it=max(100, 10 * nev))
+    eps.setConvergenceTest(SLEPc.EPS.Conv.REL)
+    eps.setTarget(lam_t)
+    eps.setWhichEigenpairs(SLEPc.EPS.Which.TARGET_MAGNITUDE)
+    st = eps.getST()
+    st.setType(SLEPc.ST.Type.SINVERT)
+    ksp = st.getKSP()
+    ksp.setType(PETSc.KSP.Type.PREONLY)
+    ksp.getPC().setType(PETSc.PC.Type.LU)
+    ksp.getPC().setFactorSolverType("mumps" if problem.comm.size > 1 else "petsc")
+    with manager.inserted_options():
+        eps.setFromOptions()
+        eps.solve()
+        used = manager.used_options()
+    nconv = eps.getConverged()
+    if nconv < nev:
+        raise ConvergenceError(f"state-space EPS converged {nconv} of {nev} eigenpairs; raise "
+                               f"-{manager.prefix}eps_max_it or -{manager.prefix}eps_ncv")
+    r0, r1 = problem.ownership_range
+    omega = np.empty(nconv, complex)
+    X = np.empty((r1 - r0, nconv), complex)
+    y = A.createVecRight()
+    mpi = problem.comm.tompi4py()
+    for i in range(nconv):
+        omega[i] = 1j * eps.getEigenpair(i, y)
+        x = y.getArray()[0::2]
+        X[:, i] = x / np.sqrt(mpi.allreduce(np.sum(np.abs(x) ** 2)))
+    eps.destroy()
+    t = complex(target) / problem.frequency_unit
+    order = np.argsort(np.abs(omega - t), kind="stable")[:nev]
+    return finalize(problem, omega[order], X[:, order], method="statespace", tol=tol,
+                    vectors=vectors, options=used, on_inaccurate=on_inaccurate, half=False)
