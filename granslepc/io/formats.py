@@ -380,16 +380,14 @@ def _one_density(path, rho, ids, linenos):
 def _lammps_packing(path, *, ids, types, radii, positions, lo, hi, linenos, periodic, grains,
                     density, fixed_types, gravity, length_scale, metadata):
     """Packing from LAMMPS atoms: sorted by ID, origin shifted to 0, lengths scaled to m."""
-    duplicate_check_order = np.argsort(ids, kind="stable")
-    sorted_ids = ids[duplicate_check_order]
-    dup = np.flatnonzero(sorted_ids[1:] == sorted_ids[:-1])
-    if dup.size:
-        a, b = duplicate_check_order[dup[0]], duplicate_check_order[dup[0] + 1]
-        raise InputError(f"{path}: atom ID {ids[a]} appears twice, on lines {linenos[a]} "
-                         f"and {linenos[b]}")
-    order = duplicate_check_order
+    order = np.argsort(ids, kind="stable")
     ids, types, radii, positions, linenos = (ids[order], types[order], radii[order],
                                             positions[order], linenos[order])
+    dup = np.flatnonzero(ids[1:] == ids[:-1])
+    if dup.size:
+        k = int(dup[0])
+        raise InputError(f"{path}: atom ID {ids[k]} appears twice, on lines {linenos[k]} "
+                         f"and {linenos[k + 1]}")
     if (hi <= lo).any():
         axis = int(np.flatnonzero(hi <= lo)[0])
         raise InputError(f"{path}: box bounds {lo[axis]!r} {hi[axis]!r} along "
