@@ -866,7 +866,9 @@ def write_extxyz(packing, path, *, comm=None) -> None:
         pbc="T T F" gravity="gx gy gz" grains_radius=... grains_density=...
         grains_shear_modulus=... grains_poisson_ratio=... meta_<key>=<value> ...
 
-    Species are ``W`` for wall (fixed) grains and ``G`` for mobile grains.
+    Species are ``W`` for wall (fixed) grains and ``G`` for mobile grains
+    (OVITO reads them as particle types; ASE, which wants chemical symbols,
+    does not read these files).
     Every float is written with ``repr`` (the shortest string that reads back
     to the same double), so :func:`read_extxyz` returns a packing equal to
     ``packing`` (arrays, material and metadata). String metadata are quoted;
