@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from granslepc import Grains, InputError, Packing, PackingFileError
-from granslepc.io import formats
+from granslepc.io import formats, packing_file
 from granslepc.io.formats import (
     read_extxyz,
     read_lammps_data,
@@ -414,7 +414,7 @@ def test_failed_fsync_leaves_nothing(tmp_path, monkeypatch):
     def broken_fsync(fd):
         raise OSError("I/O error")
 
-    monkeypatch.setattr(formats.os, "fsync", broken_fsync)
+    monkeypatch.setattr(packing_file.os, "fsync", broken_fsync)
     with pytest.raises(OSError, match="I/O error"):
         write_vtp(random_packing(n=5), tmp_path / "p.vtp")
     assert os.listdir(tmp_path) == []

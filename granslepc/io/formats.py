@@ -35,14 +35,11 @@ read and written in m.
 from __future__ import annotations
 
 import base64
-import contextlib
 import dataclasses
 import gzip
 import logging
 import math
-import os
 import re
-import secrets
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +48,7 @@ from .._version import __version__
 from ..errors import InputError, PackingFileError
 from ..grains import Grains
 from ..packing import Packing
+from .packing_file import atomic_path
 
 __all__ = ["read_lammps_data", "read_lammps_dump", "read_extxyz", "write_extxyz", "write_vtp",
            "read_packing", "write_packing", "READ_FORMATS", "WRITE_FORMATS", "format_of"]
@@ -277,41 +275,10 @@ def _column(path, table, j, kind, linenos, expected):
 
 
 def _atomic_write(path, chunks) -> None:
-    """Write the strings ``chunks`` to ``path`` atomically.
-
-    The text goes to a new file ``.<name>.<random>.part`` in the same directory
-    (created with ``O_EXCL`` and the usual umask-derived permissions), is
-    flushed and fsynced, and is renamed onto ``path``; on any exception the
-    temporary file is removed and ``path`` is left as it was.
-    """
-    path = Path(path)
-    directory = path.parent
-    if not directory.is_dir():
-        raise InputError(f"cannot write {path}: directory {directory} does not exist")
-    while True:
-        tmp = directory / f".{path.name}.{secrets.token_hex(6)}.part"
-        try:
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-            break
-        except FileExistsError:
-            continue
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            for chunk in chunks:
-                f.write(chunk)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-    with contextlib.suppress(OSError):
-        dfd = os.open(directory, os.O_RDONLY)
-        try:
-            os.fsync(dfd)
-        finally:
-            os.close(dfd)
+    """Write the strings ``chunks`` to ``path`` atomically (see :func:`atomic_path`)."""
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as f:
+        for chunk in chunks:
+            f.write(chunk)
 
 
 # =============================================================================
