@@ -48,7 +48,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .errors import InputError
-from .network import MOBILE_WALL, WALL_WALL, normalize_friction
+from .network import WALL_WALL, normalize_friction
 
 __all__ = ["Units", "DofLayout", "dof_layout", "contact_stiffnesses", "contact_blocks",
            "used_contacts", "assemble_rows", "scipy_stiffness", "grain_ranges",
@@ -115,10 +115,12 @@ class DofLayout:
 
     @property
     def n_grains(self) -> int:
+        """Number of grains carrying dofs."""
         return int(self.grain_ids.size)
 
     @property
     def n_dof(self) -> int:
+        """Number of degrees of freedom, n_grains * dofs_per_grain."""
         return self.n_grains * self.dofs_per_grain
 
 
@@ -348,7 +350,7 @@ def assemble_rows(network, layout, rows=None, *, prestress=False, damping=None,
             blocks.append(contact_blocks(net.normals[sl], lever[sl], damping[0] * ones,
                                          damping[1] * ones, friction))
             targets.append(Cb)
-        for blk, target, wall in zip(blocks, targets, (k_wall, c_wall)):
+        for blk, target, wall in zip(blocks, targets, (k_wall, c_wall), strict=False):
             for (i, j), (gi, gj) in (((0, 0), (ca, ca)), ((1, 1), (cb, cb)),
                                      ((0, 1), (ca, cb)), ((1, 0), (cb, ca))):
                 sel = (gi >= g0) & (gi < g1) & (gj >= 0)
@@ -404,7 +406,6 @@ def petsc_aij(csr, n_dof, bs, comm):
 
 def petsc_diagonal(diag_local, n_dof, bs, comm):
     """Distributed diagonal AIJ matrix from this rank's diagonal entries. Collective on comm."""
-    from ._petsc import PETSc
     nloc = int(np.asarray(diag_local).size)
     lo = comm.tompi4py().exscan(nloc) if comm.getSize() > 1 else 0
     lo = lo or 0  # exscan gives None on rank 0

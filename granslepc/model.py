@@ -38,8 +38,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._petsc import PETSc
-from .assembly import (assemble_rows, contact_stiffnesses, dof_layout, gather_csr,
-                       grain_ranges, petsc_aij, petsc_diagonal, petsc_vec, used_contacts)
+from .assembly import (
+    assemble_rows,
+    contact_stiffnesses,
+    dof_layout,
+    gather_csr,
+    grain_ranges,
+    petsc_aij,
+    petsc_diagonal,
+    petsc_vec,
+    used_contacts,
+)
 from .errors import InputError
 from .network import MOBILE_MOBILE, MOBILE_WALL, ContactNetwork, normalize_friction
 
@@ -298,7 +307,7 @@ class LinearModel:
 
     @property
     def xi_reduced(self) -> float:
-        """xi / time_unit."""
+        """Xi / time_unit."""
         return self._damping.xi / self.time_unit
 
     @property
@@ -312,6 +321,7 @@ class LinearModel:
 
     @property
     def dofs_per_grain(self) -> int:
+        """3 (slip: translations) or 6 (stick: translations and L0 theta)."""
         return self._layout.dofs_per_grain
 
     @property
@@ -321,6 +331,7 @@ class LinearModel:
 
     @property
     def n_dof(self) -> int:
+        """Number of degrees of freedom, n_grains * dofs_per_grain."""
         return self._layout.n_dof
 
     @property
@@ -467,8 +478,8 @@ class LinearModel:
                     "damping_model": self.damping.model, "xi_s": self.xi,
                     "xi_reduced": self.xi_reduced, "n_dof": self.n_dof,
                     "grain_ids": self.grain_ids.tolist(),
-                    "convention": "H(w) u = (-w^2 M - i w B + K) u = f_w(w) W, "
-                                  "f_w = -(wall_K - i w wall_B), all reduced; rotations as L0*theta"}
+                    "convention": "H(w) u = (-w^2 M - i w B + K) u = f_w(w) W, f_w = "
+                                  "-(wall_K - i w wall_B), all reduced; rotations as L0*theta"}
             with open(os.path.join(directory, "units.json"), "w") as fh:
                 json.dump(meta, fh, indent=1)
         self._comm.barrier()

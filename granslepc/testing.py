@@ -27,8 +27,11 @@ import numpy as np
 from .grains import Grains
 from .packing import Packing
 
-__all__ = ["Case", "hertz_overlap", "tangent_stiffness", "chain_frequencies", "grain_on_wall",
-           "column_lattice", "synthetic_packing", "rattler_packing"]
+#: The paper's grains (the default material of every factory).
+DEFAULT_GRAINS = Grains()
+
+__all__ = ["Case", "DEFAULT_GRAINS", "hertz_overlap", "tangent_stiffness", "chain_frequencies",
+           "grain_on_wall", "column_lattice", "synthetic_packing", "rattler_packing"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,7 +45,7 @@ class Case:
         object.__setattr__(self, "expected", MappingProxyType(dict(self.expected)))
 
 
-def hertz_overlap(force, radius, grains=Grains()):
+def hertz_overlap(force, radius, grains=DEFAULT_GRAINS):
     """Overlap delta (m) at which two equal grains of ``radius`` press with ``force`` (N).
 
     Inverts F = (4/3) E* sqrt(R*) delta^{3/2}, R* = radius / 2.
@@ -51,19 +54,22 @@ def hertz_overlap(force, radius, grains=Grains()):
     return (3.0 * force / (4.0 * grains.effective_young * np.sqrt(rstar))) ** (2.0 / 3.0)
 
 
-def tangent_stiffness(delta, radius, grains=Grains()):
+def tangent_stiffness(delta, radius, grains=DEFAULT_GRAINS):
     """(k_n, k_t) = (2 E* a, 8 G* a), a = sqrt(R* delta), of two equal grains, in N/m."""
     a = np.sqrt(radius / 2.0 * delta)
     return 2.0 * grains.effective_young * a, 8.0 * grains.effective_shear * a
 
 
 def chain_frequencies(n, k, m):
-    """omega_j = 2 sqrt(k/m) sin((2j-1) pi / (2(2n+1))), j = 1..n (rad/s): n masses, wall below, top free."""
+    """Chain frequencies (rad/s): n masses m, springs k, wall below, top free.
+
+    omega_j = 2 sqrt(k/m) sin((2j - 1) pi / (2 (2n + 1))), j = 1..n (PHYSICS.md 7.2).
+    """
     j = np.arange(1, n + 1)
     return 2.0 * np.sqrt(k / m) * np.sin((2 * j - 1) * np.pi / (2 * (2 * n + 1)))
 
 
-def grain_on_wall(grains=Grains(), gravity=9.8) -> Case:
+def grain_on_wall(grains=DEFAULT_GRAINS, gravity=9.8) -> Case:
     """One mobile grain resting on one wall grain, overlap set by its weight.
 
     Expected: ``k`` (N/m, Hertz tangent stiffness at F_n = m g), ``k_t``,
@@ -83,7 +89,7 @@ def grain_on_wall(grains=Grains(), gravity=9.8) -> Case:
 
 
 def column_lattice(n_layers, columns=(2, 2), overlap=1e-6, lateral_contacts=False,
-                   grains=Grains()) -> Case:
+                   grains=DEFAULT_GRAINS) -> Case:
     """Simple-cubic columns standing on a wall layer, one uniform overlap everywhere.
 
     Parameters
@@ -131,15 +137,16 @@ def _fcc_sites(m, layers):
 
 
 def synthetic_packing(n_grains, seed=0, polydispersity=0.01, jitter=0.002, compression=0.002,
-                      grains=Grains(), wall_layers=1) -> Case:
+                      grains=DEFAULT_GRAINS, wall_layers=1) -> Case:
     """A jammed-like packing of about ``n_grains`` grains, fast to make at any size.
 
     A laterally periodic fcc lattice (nearest-neighbour distance
     2R (1 - compression)) whose radii are drawn uniformly in R (1 +- polydispersity)
     and whose sites are jittered by ``jitter * R``: most neighbour pairs overlap (by
     up to ~2 (polydispersity + compression) R), a mean coordination of about 8,
-    with a few rattlers, like a jammed packing. The lowest ``wall_layers`` layers are walls. Not in force
-    balance (it is a stand-in for assembly benchmarks and property tests).
+    with a few rattlers, like a jammed packing. The lowest ``wall_layers``
+    layers are walls. Not in force balance (a stand-in for assembly
+    benchmarks and property tests).
 
     Expected: ``n_mobile``.
     """
@@ -162,7 +169,7 @@ def synthetic_packing(n_grains, seed=0, polydispersity=0.01, jitter=0.002, compr
     return Case(packing, {"n_mobile": int((~fixed).sum())})
 
 
-def rattler_packing(grains=Grains(), overlap=1e-4) -> Case:
+def rattler_packing(grains=DEFAULT_GRAINS, overlap=1e-4) -> Case:
     """An fcc block with known rattlers added on and above it.
 
     The block (2 x 2 cubic cells laterally, 4 layers of which the lowest is the

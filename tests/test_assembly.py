@@ -1,0 +1,119 @@
+"""Assembly: contact blocks against PHYSICS.md, CSR rows, PETSc matrices, serial vs parallel."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from mpi4py import MPI
+
+from granslepc.assembly import (
+    _accumulate,
+    assemble_rows,
+    contact_blocks,
+    dof_layout,
+    gather_csr,
+    grain_ranges,
+    petsc_aij,
+)
+from granslepc.model import Damping, LinearModel
+from granslepc.network import ContactNetwork
+from granslepc.testing import rattler_packing, synthetic_packing
+
+EPS = np.finfo(float).eps
+
+
+def _cross(n):
+    return np.array([[0, -n[2], n[1]], [n[2], 0, -n[0]], [-n[1], n[0], 0]])
+
+
+def test_frictional_block_is_the_physics_formula():
+    """The 12x12 block equals PHYSICS.md's K_n + K_t + K_geo written out block by block."""
+    rng = np.random.default_rng(1)
+    n = rng.normal(size=3)
+    n /= np.linalg.norm(n)
+    lp, lq, kn, kt, f_r = 0.93, 1.21, 1.7, 1.3, 0.05
+    got = contact_blocks(n[None], np.array([[lp, lq]]), np.array([kn]), np.array([kt]),
+                         "stick", geometric=np.array([f_r]))[0]
+    nn, P, N, Z = np.outer(n, n), np.eye(3) - np.outer(n, n), _cross(n), np.zeros((3, 3))
+    Kn = kn * np.block([[nn, Z, -nn, Z], [Z, Z, Z, Z], [-nn, Z, nn, Z], [Z, Z, Z, Z]])
+    Kt = kt * np.block([[P, -lp * N, -P, -lq * N],
+                        [lp * N, lp**2 * P, -lp * N, lp * lq * P],
+                        [-P, lp * N, P, lq * N],
+                        [lq * N, lp * lq * P, -lq * N, lq**2 * P]])
+    Kg = -f_r * np.block([[P, Z, -P, Z], [Z, Z, Z, Z], [-P, Z, P, Z], [Z, Z, Z, Z]])
+    np.testing.assert_allclose(got, Kn + Kt + Kg, rtol=0, atol=20 * EPS * (kn + kt))
+    slip = contact_blocks(n[None], np.array([[lp, lq]]), np.array([kn]), np.array([kt]),
+                          "slip")[0]
+    np.testing.assert_allclose(slip, kn * np.block([[nn, -nn], [-nn, nn]]), rtol=0,
+                               atol=10 * EPS * kn)
+
+
+def test_accumulate_sums_repeated_positions():
+    target = np.zeros((4, 2, 2))
+    blocks = np.arange(5 * 4, dtype=float).reshape(5, 2, 2)
+    pos = np.array([3, 1, 3, 0, 3])
+    _accumulate(target, pos, blocks)
+    expected = np.zeros((4, 2, 2))
+    np.add.at(expected, pos, blocks)
+    np.testing.assert_array_equal(target, expected)
+
+
+def test_grain_ranges_are_contiguous_and_cover():
+    r = grain_ranges(10, 3)
+    np.testing.assert_array_equal(r, [0, 4, 7, 10])
+    np.testing.assert_array_equal(grain_ranges(2, 4), [0, 1, 2, 2, 2])
+
+
+@pytest.mark.parametrize("friction", ["slip", "stick"])
+def test_row_ranges_stack_to_the_whole_matrix(friction):
+    """Rows assembled by pieces (as the ranks do) equal the whole assembly, wall coupling too."""
+    net = ContactNetwork.from_packing(synthetic_packing(300, seed=3).packing)
+    net, _ = net.remove_rattlers(friction, null_space_check=False)
+    layout = dof_layout(net, friction)
+    whole = assemble_rows(net, layout, prestress=True, damping=(1.0, 0.8))
+    cuts = grain_ranges(layout.n_grains, 3)
+    parts = [assemble_rows(net, layout, (int(a), int(b)), prestress=True, damping=(1.0, 0.8))
+             for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+    for name in ("K", "C"):
+        stacked = sp.vstack([getattr(p, name) for p in parts]).tocsr()
+        assert abs(stacked - getattr(whole, name)).max() == 0.0
+    np.testing.assert_array_equal(np.concatenate([p.k_wall for p in parts]), whole.k_wall)
+    np.testing.assert_array_equal(np.concatenate([p.c_wall for p in parts]), whole.c_wall)
+
+
+def test_petsc_aij_round_trip(comm):
+    from granslepc._petsc import PETSc
+    pcomm = PETSc.COMM_SELF
+    A = sp.random(30, 30, density=0.2, random_state=np.random.default_rng(0), format="csr")
+    M = petsc_aij(A, 30, 3, pcomm)
+    assert M.getBlockSize() == 3
+    assert M.getType() in ("seqaij", "mpiaij")
+    assert abs(gather_csr(M) - A).max() == 0.0
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("friction", ["slip", "stick"])
+def test_parallel_assembly_equals_serial(comm, friction):
+    """Matrices on COMM_WORLD (any number of ranks), gathered, equal a COMM_SELF assembly."""
+    from granslepc._petsc import PETSc
+    packing = rattler_packing().packing if friction == "slip" else \
+        synthetic_packing(400, seed=5).packing
+    damping = Damping("contact", 2e-4)
+    par = LinearModel.from_packing(packing, friction=friction, damping=damping,
+                                   comm=PETSc.COMM_WORLD)
+    ser = LinearModel.from_packing(packing, friction=friction, damping=damping,
+                                   comm=PETSc.COMM_SELF)
+    assert par.comm.getSize() == comm.size
+    lo, hi = par.K.getOwnershipRange()
+    g0, g1 = par.grain_range
+    assert (lo, hi) == (g0 * par.dofs_per_grain, g1 * par.dofs_per_grain)
+    for a, b in zip(par.to_scipy(), ser.to_scipy(), strict=True):
+        assert a.shape == b.shape
+        scale = abs(b).max()
+        assert abs(a - b).max() <= 4 * EPS * scale
+    fa = par.vector_to_numpy(par.wall_force(3e4))
+    fb = ser.vector_to_numpy(ser.wall_force(3e4))
+    np.testing.assert_allclose(fa, fb, rtol=0, atol=4 * EPS * abs(fb).max())
+    np.testing.assert_array_equal(par.vector_to_numpy(par.mass_weights),
+                                  ser.vector_to_numpy(ser.mass_weights))
+    np.testing.assert_array_equal(par.removed_rattlers, ser.removed_rattlers)
+    assert MPI.COMM_WORLD.allreduce(par.n_dof) == comm.size * ser.n_dof
