@@ -42,8 +42,10 @@ I / L0^2.
 
 from __future__ import annotations
 
+import ctypes
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
@@ -52,7 +54,7 @@ from .network import WALL_WALL, normalize_friction
 
 __all__ = ["Units", "DofLayout", "dof_layout", "contact_stiffnesses", "contact_blocks",
            "used_contacts", "assemble_rows", "scipy_stiffness", "grain_ranges",
-           "petsc_aij", "petsc_diagonal", "petsc_vec", "gather_csr"]
+           "petsc_aij", "petsc_diagonal", "petsc_vec", "gather_csr", "release_memory"]
 
 #: Contacts processed per vectorized chunk (bounds temporaries to ~40 MB).
 CHUNK = 16384
@@ -206,6 +208,52 @@ def _cross_matrices(n):
     return N
 
 
+def contact_parts(normals, lever_arms, friction):
+    """The unit-stiffness parts of the contact blocks.
+
+    Returns
+    -------
+    normal : ndarray, shape (c, 2 bs, 2 bs)
+        g_n g_n^T.
+    tangential : ndarray, shape (c, 2 bs, 2 bs) or None
+        G_t^T G_t (None for "slip").
+    projector : ndarray, shape (c, 3, 3)
+        P = I - n n^T (for the prestress term).
+    """
+    c = normals.shape[0]
+    bs = 3 if friction == "slip" else 6
+    P = np.eye(3) - normals[:, :, None] * normals[:, None, :]
+    g = np.zeros((c, 2 * bs))
+    g[:, :3], g[:, bs:bs + 3] = -normals, normals
+    normal = g[:, :, None] * g[:, None, :]
+    tangential = None
+    if bs == 6:
+        N = _cross_matrices(normals)
+        G = np.empty((c, 3, 12))
+        G[:, :, 0:3] = -P
+        G[:, :, 3:6] = lever_arms[:, 0, None, None] * N
+        G[:, :, 6:9] = P
+        G[:, :, 9:12] = lever_arms[:, 1, None, None] * N
+        tangential = np.einsum("cki,ckj->cij", G, G)
+    return normal, tangential, P
+
+
+def _combine(parts, k_n, k_t, geometric=None):
+    normal, tangential, P = parts
+    K = k_n[:, None, None] * normal
+    if tangential is not None:
+        K += k_t[:, None, None] * tangential
+    if geometric is not None:
+        bs = K.shape[1] // 2
+        gP = geometric[:, None, None] * P
+        t0, t1 = slice(0, 3), slice(bs, bs + 3)
+        K[:, t0, t0] -= gP
+        K[:, t1, t1] -= gP
+        K[:, t0, t1] += gP
+        K[:, t1, t0] += gP
+    return K
+
+
 def contact_blocks(normals, lever_arms, k_n, k_t, friction, geometric=None):
     """Stiffness blocks of a set of contacts.
 
@@ -228,28 +276,8 @@ def contact_blocks(normals, lever_arms, k_n, k_t, friction, geometric=None):
     ndarray, shape (c, 2 bs, 2 bs)
         k_n g_n g_n^T + k_t G_t^T G_t (+ prestress), see the module docstring.
     """
-    c = normals.shape[0]
-    bs = 3 if friction == "slip" else 6
-    P = np.eye(3) - normals[:, :, None] * normals[:, None, :]
-    g = np.zeros((c, 2 * bs))
-    g[:, :3], g[:, bs:bs + 3] = -normals, normals
-    K = k_n[:, None, None] * (g[:, :, None] * g[:, None, :])
-    if bs == 6:
-        N = _cross_matrices(normals)
-        G = np.empty((c, 3, 12))
-        G[:, :, 0:3] = -P
-        G[:, :, 3:6] = lever_arms[:, 0, None, None] * N
-        G[:, :, 6:9] = P
-        G[:, :, 9:12] = lever_arms[:, 1, None, None] * N
-        K += k_t[:, None, None] * np.einsum("cki,ckj->cij", G, G)
-    if geometric is not None:
-        gP = geometric[:, None, None] * P
-        t0, t1 = slice(0, 3), slice(bs, bs + 3)
-        K[:, t0, t0] -= gP
-        K[:, t1, t1] -= gP
-        K[:, t0, t1] += gP
-        K[:, t1, t0] += gP
-    return K
+    return _combine(contact_parts(normals, lever_arms, friction), np.asarray(k_n, float),
+                    np.asarray(k_t, float), geometric)
 
 
 def grain_ranges(n_grains, size):
@@ -263,28 +291,105 @@ def _accumulate(target, positions, blocks):
     """target[positions[i]] += blocks[i], positions may repeat (sort + reduceat)."""
     if positions.size == 0:
         return
-    order = np.argsort(positions, kind="stable")
-    pos = positions[order]
-    starts = np.flatnonzero(np.concatenate([[True], pos[1:] != pos[:-1]]))
-    target[pos[starts]] += np.add.reduceat(blocks[order], starts, axis=0)
+    pos, summed = _reduce(positions, blocks)
+    target[pos] += summed
+
+
+def _reduce(positions, blocks):
+    """Sum the blocks that share a position: (unique positions, summed blocks)."""
+    if positions.size > 1 and (positions[1:] < positions[:-1]).any():
+        order = np.argsort(positions, kind="stable")
+        positions, blocks = positions[order], blocks[order]
+    new = np.empty(positions.size, dtype=bool)
+    new[0] = True
+    np.not_equal(positions[1:], positions[:-1], out=new[1:])
+    if new.all():
+        return positions, blocks
+    starts = np.flatnonzero(new)
+    return positions[starts], np.add.reduceat(blocks, starts, axis=0)
+
+
+@nb.njit(cache=True)
+def _scatter_add(data, base, stride, kpos, blocks, which, rows, cols, bs):  # pragma: no cover
+    """data[base[k] + a stride[k] + b] += blocks[which[i], rows + a, cols + b], k = kpos[i].
+
+    The compiled inner loop of the assembly: adds the (bs, bs) sub-block at
+    (rows, cols) of the selected contact blocks into the CSR values, in place
+    (repeated k are summed). Compiled, so that no temporary the size of the
+    matrix is needed.
+    """
+    for i in range(kpos.shape[0]):
+        k = kpos[i]
+        c = which[i]
+        for a in range(bs):
+            off = base[k] + a * stride[k]
+            for b in range(bs):
+                data[off + b] += blocks[c, rows + a, cols + b]
+
+
+class _BlockRows:
+    """Scalar CSR layout of block rows [g0, g1) with known block columns.
+
+    Block k (row i, column j) holds entry (a, b) at data[base[k] + a * stride[k] + b],
+    with base[k] = bptr[i] bs^2 + (k - bptr[i]) bs and stride[k] = nb_i bs: each
+    scalar row of block row i lists its nb_i blocks' bs columns in order.
+    """
+
+    def __init__(self, keys, n, g0, g1, bs):
+        self.keys = keys
+        self.n, self.bs = n, bs
+        nloc = g1 - g0
+        block_rows, block_cols = np.divmod(keys, n)
+        local = block_rows - g0
+        nb = np.bincount(local, minlength=nloc)
+        bptr = np.concatenate([[0], np.cumsum(nb)])
+        k = np.arange(keys.size)
+        self.base = bptr[local] * bs * bs + (k - bptr[local]) * bs
+        self.stride = nb[local] * bs
+        self.nnz = keys.size * bs * bs
+        self.indptr = np.concatenate([[0], np.cumsum(np.repeat(nb * bs, bs))]).astype(np.int32)
+        cols = (block_cols[:, None] * bs + np.arange(bs)).ravel().astype(np.int32)
+        self.indices = np.empty(self.nnz, dtype=np.int32)
+        row_of = np.repeat(np.arange(nloc), nb * bs)
+        t = np.arange(cols.size)
+        for a in range(bs):  # scalar rows (i, a) of every block row i at once
+            shift = bptr[:-1] * bs * (bs - 1) + a * nb * bs
+            self.indices[t + shift[row_of]] = cols
+        self.shape = (nloc * bs, n * bs)
+
+    def position(self, rows, cols):
+        """Block index of (model grain rows, cols) pairs (they must exist)."""
+        return np.searchsorted(self.keys, rows * self.n + cols)
+
+    def zeros(self, dtype):
+        return np.zeros(self.nnz, dtype=dtype)
+
+    def add(self, data, kpos, blocks, which, rows, cols):
+        """Add blocks[which[i], rows:rows+bs, cols:cols+bs] to block kpos[i] of ``data``."""
+        _scatter_add(data, self.base, self.stride, kpos, blocks, which, rows, cols, self.bs)
+
+    def matrix(self, data):
+        """The CSR matrix on ``data`` (no copy)."""
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=self.shape, copy=False)
 
 
 @dataclass(frozen=True, eq=False)
 class RowBlocks:
     """One rank's rows of K and C (scipy CSR, global columns) and of the wall coupling.
 
-    ``K``, ``C``: shape ((g1 - g0) * bs, n_dof) CSR, C is None when not asked;
-    ``k_wall``, ``c_wall``: shape ((g1 - g0) * bs,), K_mw 1_wz and C_mw 1_wz.
+    ``K``, ``C``: shape ((g1 - g0) * bs, n_dof) CSR with complex values (the
+    PETSc scalar), C is None when not asked; ``k_wall``, ``c_wall``: shape
+    ((g1 - g0) * bs,), K_mw 1_wz and C_mw 1_wz.
     """
 
-    K: sp.csr_matrix
+    K: sp.csr_matrix | None
     C: sp.csr_matrix | None
     k_wall: np.ndarray
     c_wall: np.ndarray
 
 
 def assemble_rows(network, layout, rows=None, *, prestress=False, damping=None,
-                  regularization=None):
+                  regularization=None, dtype=complex, stiffness=True):
     """Assemble the rows of K (and C) owned by model grains ``rows = (g0, g1)``.
 
     Parameters
@@ -302,10 +407,24 @@ def assemble_rows(network, layout, rows=None, *, prestress=False, damping=None,
     regularization : (ndarray of int, float) or None
         (model grain indices, reduced stiffness) added to the diagonal of those
         grains' dofs (the "keep rattlers" option).
+    stiffness : bool
+        Assemble K (default); False assembles only C (then ``K`` is None and
+        ``k_wall`` is zero).
+    dtype : numpy dtype
+        Of the CSR values: complex (default, PETSc's scalar, so that PETSc can
+        use the arrays without a conversion) or float.
 
     Returns
     -------
     RowBlocks
+
+    Notes
+    -----
+    The CSR structure is computed first (vectorized); the contact blocks,
+    computed per chunk of contacts (vectorized), are then added in place into
+    the CSR values by a compiled loop (numba), so peak memory is the CSR
+    matrices themselves plus chunk-sized temporaries: no triplets, no
+    conversion.
     """
     bs = layout.dofs_per_grain
     friction = "slip" if bs == 3 else "stick"
@@ -315,10 +434,9 @@ def assemble_rows(network, layout, rows=None, *, prestress=False, damping=None,
     index = layout.index
     units = layout.units
     used = used_contacts(network, index)
-    net = network.select(used)
-    a, b = index[net.pairs[:, 0]], index[net.pairs[:, 1]]
-    mine = ((a >= g0) & (a < g1)) | ((b >= g0) & (b < g1))
-    net = net.select(mine)
+    a, b = index[network.pairs[:, 0]], index[network.pairs[:, 1]]
+    mine = used & (((a >= g0) & (a < g1)) | ((b >= g0) & (b < g1)))
+    net = network.select(mine)
     a, b = a[mine], b[mine]
 
     # block sparsity of the owned rows: diagonal + one block per mobile-mobile neighbour
@@ -328,10 +446,9 @@ def assemble_rows(network, layout, rows=None, *, prestress=False, damping=None,
     keys = np.unique(np.concatenate([
         np.arange(g0, g1, dtype=np.int64) * (n + 1),
         ea[own_a] * n + eb[own_a], eb[own_b] * n + ea[own_b]]))
-    block_rows, block_cols = np.divmod(keys, n)
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(block_rows - g0, minlength=nloc))])
-    Kb = np.zeros((keys.size, bs, bs))
-    Cb = np.zeros((keys.size, bs, bs)) if damping is not None else None
+    layout_rows = _BlockRows(keys, n, g0, g1, bs)
+    Kd = layout_rows.zeros(dtype) if stiffness else None
+    Cd = layout_rows.zeros(dtype) if damping is not None else None
     k_wall = np.zeros((nloc, bs))
     c_wall = np.zeros((nloc, bs))
 
@@ -342,44 +459,47 @@ def assemble_rows(network, layout, rows=None, *, prestress=False, damping=None,
     for s in range(0, net.n_contacts, CHUNK):
         sl = slice(s, s + CHUNK)
         ca, cb = a[sl], b[sl]
-        blocks = [contact_blocks(net.normals[sl], lever[sl], k_n[sl], k_t[sl], friction,
-                                 None if geo is None else geo[sl])]
-        targets = [Kb]
+        parts = contact_parts(net.normals[sl], lever[sl], friction)
+        blocks, targets = [], []
+        if stiffness:
+            blocks.append(_combine(parts, k_n[sl], k_t[sl], None if geo is None else geo[sl]))
+            targets.append((Kd, k_wall))
         if damping is not None:
             ones = np.ones(ca.size)
-            blocks.append(contact_blocks(net.normals[sl], lever[sl], damping[0] * ones,
-                                         damping[1] * ones, friction))
-            targets.append(Cb)
-        for blk, target, wall in zip(blocks, targets, (k_wall, c_wall), strict=False):
-            for (i, j), (gi, gj) in (((0, 0), (ca, ca)), ((1, 1), (cb, cb)),
-                                     ((0, 1), (ca, cb)), ((1, 0), (cb, ca))):
-                sel = (gi >= g0) & (gi < g1) & (gj >= 0)
-                if sel.any():
-                    pos = np.searchsorted(keys, gi[sel] * n + gj[sel])
-                    _accumulate(target, pos,
-                                blk[sel][:, i * bs:(i + 1) * bs, j * bs:(j + 1) * bs])
-                # wall coupling: mobile rows of slot i, wall z translation of slot j
-                selw = (gi >= g0) & (gi < g1) & (gj < 0) & (i != j)
-                if selw.any():
-                    _accumulate(wall, gi[selw] - g0, blk[selw][:, i * bs:(i + 1) * bs, j * bs + 2])
+            blocks.append(_combine(parts, damping[0] * ones, damping[1] * ones))
+            targets.append((Cd, c_wall))
+        del parts
+        for (i, j), (gi, gj) in (((0, 0), (ca, ca)), ((1, 1), (cb, cb)),
+                                 ((0, 1), (ca, cb)), ((1, 0), (cb, ca))):
+            rows_i = slice(i * bs, (i + 1) * bs)
+            sel = (gi >= g0) & (gi < g1) & (gj >= 0)
+            if sel.any():
+                which = np.flatnonzero(sel)
+                kpos = layout_rows.position(gi[which], gj[which])
+                for blk, (data, _) in zip(blocks, targets, strict=True):
+                    layout_rows.add(data, kpos, blk, which, i * bs, j * bs)
+            # wall coupling: mobile rows of slot i, the wall's z translation of slot j
+            selw = (gi >= g0) & (gi < g1) & (gj < 0) & (i != j)
+            if selw.any():
+                for blk, (_, wall) in zip(blocks, targets, strict=True):
+                    _accumulate(wall, gi[selw] - g0, blk[selw][:, rows_i, j * bs + 2])
     if regularization is not None:
         ids, value = regularization
         ids = np.asarray(ids, dtype=np.int64)
         ids = ids[(ids >= g0) & (ids < g1)]
-        if ids.size and value != 0.0:
-            Kb[np.searchsorted(keys, ids * (n + 1))] += value * np.eye(bs)
-
-    def csr(data):
-        return sp.bsr_matrix((data, block_cols, indptr), shape=(nloc * bs, n * bs)).tocsr()
-
-    return RowBlocks(K=csr(Kb), C=None if Cb is None else csr(Cb),
+        if ids.size and value != 0.0 and stiffness:
+            eye = np.broadcast_to(value * np.eye(bs), (1, bs, bs))
+            layout_rows.add(Kd, layout_rows.position(ids, ids), eye,
+                            np.zeros(ids.size, dtype=np.int64), 0, 0)
+    return RowBlocks(K=None if Kd is None else layout_rows.matrix(Kd),
+                     C=None if Cd is None else layout_rows.matrix(Cd),
                      k_wall=k_wall.ravel(), c_wall=c_wall.ravel())
 
 
 def scipy_stiffness(network, friction, layout=None, *, prestress=False) -> sp.csr_matrix:
-    """The whole stiffness matrix K (reduced units) as scipy CSR, for small systems."""
+    """The whole stiffness matrix K (reduced units) as real scipy CSR, for small systems."""
     layout = dof_layout(network, friction) if layout is None else layout
-    return assemble_rows(network, layout, prestress=prestress).K
+    return assemble_rows(network, layout, prestress=prestress, dtype=float).K
 
 
 # -- PETSc ---------------------------------------------------------------------
@@ -388,20 +508,44 @@ def petsc_aij(csr, n_dof, bs, comm):
     """Distributed AIJ matrix from this rank's rows (scipy CSR with global columns).
 
     The local rows must be this rank's contiguous block of ``n_dof`` (block size
-    ``bs``); the values are copied once into PETSc (MatMPIAIJSetPreallocationCSR),
-    which also assembles. Collective on comm.
+    ``bs``). On one rank the matrix uses the CSR arrays in place when they
+    already have PETSc's index and scalar types (MatCreateSeqAIJWithArrays; the
+    Mat keeps them alive); on several ranks PETSc copies them once
+    (MatCreateMPIAIJWithArrays) and the caller may drop its copy. Collective on comm.
     """
     from ._petsc import PETSc
     nloc = csr.shape[0]
-    A = PETSc.Mat().create(comm=comm)
-    A.setSizes(((nloc, n_dof), (nloc, n_dof)), bsize=bs)
-    A.setType(PETSc.Mat.Type.AIJ)
-    A.setPreallocationCSR((csr.indptr.astype(PETSc.IntType, copy=False),
-                           csr.indices.astype(PETSc.IntType, copy=False),
-                           csr.data.astype(PETSc.ScalarType, copy=False)))
+    arrays = (csr.indptr.astype(PETSc.IntType, copy=False),
+              csr.indices.astype(PETSc.IntType, copy=False),
+              csr.data.astype(PETSc.ScalarType, copy=False))
+    A = PETSc.Mat().createAIJWithArrays(((nloc, n_dof), (nloc, n_dof)), arrays, comm=comm)
+    A.setBlockSize(bs)  # petsc4py 3.18 ignores bsize here
+    if comm.getSize() > 1:
+        A.setAttr("__csr__", None)  # PETSc copied the arrays: let petsc4py drop its reference
     A.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
     A.assemble()
     return A
+
+
+def release_memory():
+    """Give freed heap memory back to the system (glibc ``malloc_trim``; no-op elsewhere).
+
+    Open MPI's memory hooks stop glibc from returning large freed blocks to
+    the system, so without this the numpy copies of the matrices that PETSc
+    has already copied would stay in the resident set of every rank.
+    """
+    global _LIBC
+    if _LIBC is None:
+        try:
+            _LIBC = ctypes.CDLL("libc.so.6")
+            _LIBC.malloc_trim.argtypes = [ctypes.c_size_t]
+        except (OSError, AttributeError):
+            _LIBC = False
+    if _LIBC:
+        _LIBC.malloc_trim(0)
+
+
+_LIBC = None
 
 
 def petsc_diagonal(diag_local, n_dof, bs, comm):

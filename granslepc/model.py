@@ -47,6 +47,7 @@ from .assembly import (
     petsc_aij,
     petsc_diagonal,
     petsc_vec,
+    release_memory,
     used_contacts,
 )
 from .errors import InputError
@@ -229,7 +230,7 @@ class LinearModel:
 
     @classmethod
     def _assemble(cls, comm, network, layout, friction, damping, prestress, rattlers, removed,
-                  reg, K=None):
+                  reg, K=None, k_wall=None):
         bs = layout.dofs_per_grain
         ranges = grain_ranges(layout.n_grains, comm.getSize())
         g0, g1 = int(ranges[comm.getRank()]), int(ranges[comm.getRank() + 1])
@@ -241,21 +242,46 @@ class LinearModel:
         if reg is not None and removed.size:
             regularization = (layout.index[removed], reg)
         contact = damping.model == "contact"
-        rows = assemble_rows(network, layout, (g0, g1), prestress=prestress,
-                             damping=mean if contact else None, regularization=regularization)
         n_dof = layout.n_dof
-        if K is None:
-            K = petsc_aij(rows.K, n_dof, bs, comm)
-        C = petsc_aij(rows.C, n_dof, bs, comm) if contact else K
-        c_wall = rows.c_wall if contact else rows.k_wall
+        # On one rank PETSc uses the CSR arrays in place, so K and C are built in one
+        # pass; on several it copies them, so they are built one after the other and
+        # each numpy copy is dropped as soon as PETSc has it (peak: 1.5x the storage).
+        passes = []
+        if K is None and contact and comm.getSize() == 1:
+            passes.append((True, True))
+        else:
+            if K is None:
+                passes.append((True, False))
+            if contact:
+                passes.append((False, True))
+        c_wall = None
+        for stiff, damp in passes:
+            rows = assemble_rows(network, layout, (g0, g1), prestress=prestress,
+                                 damping=mean if damp else None,
+                                 regularization=regularization, stiffness=stiff)
+            k_csr, c_csr = rows.K, rows.C
+            if stiff:
+                k_wall = petsc_vec(rows.k_wall, n_dof, bs, comm)
+            if damp:
+                c_wall = petsc_vec(rows.c_wall, n_dof, bs, comm)
+            del rows
+            if stiff:
+                K = petsc_aij(k_csr, n_dof, bs, comm)
+            del k_csr
+            if damp:
+                C = petsc_aij(c_csr, n_dof, bs, comm)
+            del c_csr
+            if comm.getSize() > 1:
+                release_memory()
+        if not contact:  # proportional damping: C is K itself
+            C, c_wall = K, k_wall
         M = petsc_diagonal(layout.mass_diagonal[g0 * bs:g1 * bs], n_dof, bs, comm)
         weights = np.zeros((g1 - g0, bs))
         weights[:, 2] = layout.mass_diagonal[g0 * bs:g1 * bs].reshape(-1, bs)[:, 2]
         model = cls(comm=comm, network=network, layout=layout, friction=friction,
                     damping=damping, prestress=prestress, rattlers=rattlers, removed=removed,
                     regularization=reg, K=K, C=C, M=M,
-                    k_wall=petsc_vec(rows.k_wall, n_dof, bs, comm),
-                    c_wall=petsc_vec(c_wall, n_dof, bs, comm),
+                    k_wall=k_wall, c_wall=c_wall,
                     mass_weights=petsc_vec(weights.ravel(), n_dof, bs, comm),
                     grain_range=(g0, g1), mean_stiffness=mean)
         log.info("linear model: %d grains, %d dof, friction %s, damping %s", layout.n_grains,
@@ -279,7 +305,7 @@ class LinearModel:
         reg = self._regularization if self._rattler_mode == "keep" else None
         return LinearModel._assemble(self._comm, self._network, self._layout, self._friction,
                                      damping, self._prestress, self._rattler_mode,
-                                     self._rattlers, reg, K=self._K)
+                                     self._rattlers, reg, K=self._K, k_wall=self._k_wall)
 
     def with_xi(self, xi) -> LinearModel:
         """The same model with damping time ``xi`` (s); shares M, K and C."""

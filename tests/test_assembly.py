@@ -117,3 +117,20 @@ def test_parallel_assembly_equals_serial(comm, friction):
                                   ser.vector_to_numpy(ser.mass_weights))
     np.testing.assert_array_equal(par.removed_rattlers, ser.removed_rattlers)
     assert MPI.COMM_WORLD.allreduce(par.n_dof) == comm.size * ser.n_dof
+
+
+def test_two_contacts_between_one_pair_are_summed():
+    """A pair touching through two periodic images: both contacts land in one block."""
+    from granslepc import Packing
+    R = 1e-3
+    L = 4 * R - 2e-6
+    packing = Packing(positions=[[R, 0.5 * L, R], [R + L / 2, 0.5 * L, R]], radii=[R, R],
+                      fixed=[False, False], box=[L, L, 4 * R])
+    net = ContactNetwork.from_packing(packing)
+    assert net.n_contacts == 2
+    layout = dof_layout(net, "slip")
+    K = assemble_rows(net, layout, dtype=float).K.toarray()
+    expected = np.zeros((6, 6))
+    expected[0, 0] = expected[3, 3] = 2.0  # two springs of k_n = 1 stiffness unit each
+    expected[0, 3] = expected[3, 0] = -2.0
+    np.testing.assert_allclose(K, expected, rtol=0, atol=8 * EPS)
