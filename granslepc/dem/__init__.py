@@ -1,0 +1,13 @@
+"""Built-in discrete-element method: Hertz-Mindlin spheres, and the paper's packing protocol.
+
+- :class:`Simulation`: the DEM state and its velocity-Verlet time stepping
+  (forces, torques, energies, quasi-static increments, moving walls).
+- :class:`DemDamping`: the contact dashpots (constant, proportional, contact).
+- :func:`generate_packing`: random insertion, frictionless jamming, walls,
+  gravity settling (Hu, Makse, Valenza, Johnson, "DEM SIMULATIONS").
+"""
+
+from .protocol import ProtocolSettings, generate_packing
+from .simulation import Contacts, DemDamping, Simulation
+
+__all__ = ["Simulation", "DemDamping", "Contacts", "generate_packing", "ProtocolSettings"]

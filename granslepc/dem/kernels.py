@@ -1,0 +1,379 @@
+"""Compiled (numba) kernels of the DEM: contact forces, velocity Verlet, FIRE.
+
+Contact law of a pair (i, j), all SI (PHYSICS.md section 2):
+
+- branch vector d = x_j + s L - x_i, r = |d|, n = d / r (from i to j),
+  overlap delta = R_i + R_j - r, 1/R* = 1/R_i + 1/R_j, a = sqrt(R* delta);
+- Hertz normal force on j: F_n = (4/3) E* sqrt(R*) delta^{3/2}, tangent
+  stiffness dF_n/d delta = 2 E* a;
+- Mindlin tangential spring, incremental: the stored force (on j) is rotated
+  with the contact (the minimal rotation taking the old normal to the new one,
+  then the twist about n by the mean spin of the pair), then
+  F_t <- F_t - k_t Du_t with k_t = 8 G* a and Du_t the tangential relative
+  displacement of the contact points,
+  Du_t = P (Du_j - Du_i) + n x (l_i Dtheta_i + l_j Dtheta_j), lever arms
+  l = R - delta/2 (so a rigid rotation of the pair makes no slip); Coulomb cap
+  |F_t| <= mu F_n (the excess is dissipated);
+- dashpots on the relative velocity of the contact points, normal c_n and
+  tangential c_t: constant coefficients (``damp_mode == 0``) or
+  c = xi * (tangent stiffness of the contact) (``damp_mode == 1``);
+- torques: tau_i = -l_i n x F_j, tau_j = -l_j n x F_j (F_j the force on j).
+
+Energies: elastic (8/15) E* sqrt(R*) delta^{5/2} + |F_t|^2 / (2 k_t) per
+contact; dashpot power c_n v_n^2 + c_t |v_t|^2.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+__all__ = ["contact_forces", "advance", "fire"]
+
+# indices into the ``stats`` output array of contact_forces
+ELASTIC, POWER, SLIP, NCONTACT = 0, 1, 2, 3
+
+
+@nb.njit(cache=True, fastmath=False)
+def contact_forces(x, du, dth, v, w, radii, pi, pj, ps, box, ft, fn_out, delta_out,
+                   estar, gstar, mu, damp_mode, cn0, ct0, F, T, stats):
+    """Forces and torques of all pairs after the increments (du, dth); updates ``ft``.
+
+    Parameters are arrays of shape (n, 3) (x, du, dth, v, w, F, T) or per pair
+    (pi, pj, ps (n_pairs, 3), ft (n_pairs, 3), fn_out, delta_out). ``F`` and ``T``
+    are overwritten with the contact forces and torques; ``stats`` (4,) receives
+    elastic energy [J], dashpot power [W], slip dissipation [J] and contact count.
+    """
+    n = x.shape[0]
+    for i in range(n):
+        for a in range(3):
+            F[i, a] = 0.0
+            T[i, a] = 0.0
+    elastic = 0.0
+    power = 0.0
+    slip = 0.0
+    ncont = 0
+    for k in range(pi.shape[0]):
+        i = pi[k]
+        j = pj[k]
+        d0 = x[j, 0] + ps[k, 0] * box[0] - x[i, 0]
+        d1 = x[j, 1] + ps[k, 1] * box[1] - x[i, 1]
+        d2 = x[j, 2] + ps[k, 2] * box[2] - x[i, 2]
+        r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        rsum = radii[i] + radii[j]
+        if r >= rsum:
+            ft[k, 0] = 0.0
+            ft[k, 1] = 0.0
+            ft[k, 2] = 0.0
+            fn_out[k] = 0.0
+            delta_out[k] = rsum - r
+            continue
+        ncont += 1
+        delta = rsum - r
+        n0 = d0 / r
+        n1 = d1 / r
+        n2 = d2 / r
+        rstar = radii[i] * radii[j] / rsum
+        ac = math.sqrt(rstar * delta)
+        fn = 4.0 / 3.0 * estar * ac * delta
+        kn = 2.0 * estar * ac
+        kt = 8.0 * gstar * ac
+        li = radii[i] - 0.5 * delta
+        lj = radii[j] - 0.5 * delta
+        # relative displacement of the centres during the increment
+        e0 = du[j, 0] - du[i, 0]
+        e1 = du[j, 1] - du[i, 1]
+        e2 = du[j, 2] - du[i, 2]
+        t0 = ft[k, 0]
+        t1 = ft[k, 1]
+        t2 = ft[k, 2]
+        if t0 != 0.0 or t1 != 0.0 or t2 != 0.0:
+            # old normal, from the separation before the increment
+            o0 = d0 - e0
+            o1 = d1 - e1
+            o2 = d2 - e2
+            ro = math.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
+            o0 /= ro
+            o1 /= ro
+            o2 /= ro
+            # minimal rotation o -> n (Rodrigues with k = o x n, c = o . n)
+            k0 = o1 * n2 - o2 * n1
+            k1 = o2 * n0 - o0 * n2
+            k2 = o0 * n1 - o1 * n0
+            c = o0 * n0 + o1 * n1 + o2 * n2
+            kx0 = k1 * t2 - k2 * t1
+            kx1 = k2 * t0 - k0 * t2
+            kx2 = k0 * t1 - k1 * t0
+            kkx0 = k1 * kx2 - k2 * kx1
+            kkx1 = k2 * kx0 - k0 * kx2
+            kkx2 = k0 * kx1 - k1 * kx0
+            f = 1.0 / (1.0 + c)
+            t0 = t0 + kx0 + kkx0 * f
+            t1 = t1 + kx1 + kkx1 * f
+            t2 = t2 + kx2 + kkx2 * f
+            # twist about n by the mean spin of the pair
+            phi = 0.5 * ((dth[i, 0] + dth[j, 0]) * n0 + (dth[i, 1] + dth[j, 1]) * n1
+                         + (dth[i, 2] + dth[j, 2]) * n2)
+            if phi != 0.0:
+                cp = math.cos(phi)
+                sp = math.sin(phi)
+                q0 = n1 * t2 - n2 * t1
+                q1 = n2 * t0 - n0 * t2
+                q2 = n0 * t1 - n1 * t0
+                t0 = t0 * cp + q0 * sp
+                t1 = t1 * cp + q1 * sp
+                t2 = t2 * cp + q2 * sp
+            tn = t0 * n0 + t1 * n1 + t2 * n2
+            t0 -= tn * n0
+            t1 -= tn * n1
+            t2 -= tn * n2
+        # tangential relative displacement of the contact points
+        en = e0 * n0 + e1 * n1 + e2 * n2
+        a0 = li * dth[i, 0] + lj * dth[j, 0]
+        a1 = li * dth[i, 1] + lj * dth[j, 1]
+        a2 = li * dth[i, 2] + lj * dth[j, 2]
+        u0 = e0 - en * n0 + (n1 * a2 - n2 * a1)
+        u1 = e1 - en * n1 + (n2 * a0 - n0 * a2)
+        u2 = e2 - en * n2 + (n0 * a1 - n1 * a0)
+        t0 -= kt * u0
+        t1 -= kt * u1
+        t2 -= kt * u2
+        if mu < math.inf:
+            tm2 = t0 * t0 + t1 * t1 + t2 * t2
+            cap = mu * fn
+            if tm2 > cap * cap:
+                slip += (tm2 - cap * cap) / (2.0 * kt)
+                s = cap / math.sqrt(tm2)
+                t0 *= s
+                t1 *= s
+                t2 *= s
+        ft[k, 0] = t0
+        ft[k, 1] = t1
+        ft[k, 2] = t2
+        fn_out[k] = fn
+        delta_out[k] = delta
+        elastic += 0.4 * fn * delta
+        if kt > 0.0:
+            elastic += (t0 * t0 + t1 * t1 + t2 * t2) / (2.0 * kt)
+        # dashpots on the relative velocity of the contact points
+        if damp_mode == 1:
+            cn = cn0 * kn
+            ct = ct0 * kt
+        else:
+            cn = cn0
+            ct = ct0
+        g0 = 0.0
+        g1 = 0.0
+        g2 = 0.0
+        fdn = 0.0
+        if cn != 0.0 or ct != 0.0:
+            b0 = li * w[i, 0] + lj * w[j, 0]
+            b1 = li * w[i, 1] + lj * w[j, 1]
+            b2 = li * w[i, 2] + lj * w[j, 2]
+            v0 = v[j, 0] - v[i, 0] + (n1 * b2 - n2 * b1)
+            v1 = v[j, 1] - v[i, 1] + (n2 * b0 - n0 * b2)
+            v2 = v[j, 2] - v[i, 2] + (n0 * b1 - n1 * b0)
+            vn = v0 * n0 + v1 * n1 + v2 * n2
+            v0 -= vn * n0
+            v1 -= vn * n1
+            v2 -= vn * n2
+            fdn = -cn * vn
+            g0 = -ct * v0
+            g1 = -ct * v1
+            g2 = -ct * v2
+            power += cn * vn * vn + ct * (v0 * v0 + v1 * v1 + v2 * v2)
+        # total tangential force on j, then the force on j
+        h0 = t0 + g0
+        h1 = t1 + g1
+        h2 = t2 + g2
+        fnt = fn + fdn
+        f0 = fnt * n0 + h0
+        f1 = fnt * n1 + h1
+        f2 = fnt * n2 + h2
+        F[j, 0] += f0
+        F[j, 1] += f1
+        F[j, 2] += f2
+        F[i, 0] -= f0
+        F[i, 1] -= f1
+        F[i, 2] -= f2
+        # n x h
+        m0 = n1 * h2 - n2 * h1
+        m1 = n2 * h0 - n0 * h2
+        m2 = n0 * h1 - n1 * h0
+        T[i, 0] -= li * m0
+        T[i, 1] -= li * m1
+        T[i, 2] -= li * m2
+        T[j, 0] -= lj * m0
+        T[j, 1] -= lj * m1
+        T[j, 2] -= lj * m2
+    stats[ELASTIC] = elastic
+    stats[POWER] = power
+    stats[SLIP] = slip
+    stats[NCONTACT] = ncont
+
+
+@nb.njit(cache=True)
+def advance(nsteps, dt, x, v, w, F, T, x_build, half_skin, inv_m, inv_I, mobile, masses,
+            gravity, wall_du, radii, pi, pj, ps, box, ft, fn_out, delta_out, estar, gstar, mu,
+            damp_mode, cn0, ct0, du, dth, stats, energy):
+    """Velocity-Verlet steps; stops early when a grain moved more than the half skin.
+
+    ``F``/``T`` hold the total forces/torques of the current state on entry and
+    on exit. Fixed grains move by ``wall_du`` per step (velocity wall_du / dt)
+    and do not rotate. ``energy[0]`` accumulates dissipated energy (dashpots,
+    with the half-step velocities, and Coulomb slip). Returns the number of
+    steps done.
+    """
+    n = x.shape[0]
+    hdt = 0.5 * dt
+    h2 = half_skin * half_skin
+    done = 0
+    for _ in range(nsteps):
+        for i in range(n):
+            if mobile[i]:
+                for a in range(3):
+                    v[i, a] += hdt * F[i, a] * inv_m[i]
+                    w[i, a] += hdt * T[i, a] * inv_I[i]
+                    du[i, a] = v[i, a] * dt
+                    dth[i, a] = w[i, a] * dt
+                    x[i, a] += du[i, a]
+            else:
+                for a in range(3):
+                    du[i, a] = wall_du[i, a]
+                    dth[i, a] = 0.0
+                    v[i, a] = wall_du[i, a] / dt
+                    w[i, a] = 0.0
+                    x[i, a] += du[i, a]
+        contact_forces(x, du, dth, v, w, radii, pi, pj, ps, box, ft, fn_out, delta_out,
+                       estar, gstar, mu, damp_mode, cn0, ct0, F, T, stats)
+        energy[0] += stats[POWER] * dt + stats[SLIP]
+        for i in range(n):
+            if mobile[i]:
+                for a in range(3):
+                    F[i, a] += masses[i] * gravity[a]
+                    v[i, a] += hdt * F[i, a] * inv_m[i]
+                    w[i, a] += hdt * T[i, a] * inv_I[i]
+        done += 1
+        far = False
+        for i in range(n):
+            e0 = x[i, 0] - x_build[i, 0]
+            e1 = x[i, 1] - x_build[i, 1]
+            e2 = x[i, 2] - x_build[i, 2]
+            if e0 * e0 + e1 * e1 + e2 * e2 > h2:
+                far = True
+                break
+        if far:
+            break
+    return done
+
+
+@nb.njit(cache=True)
+def _scaled_inverse_masses(radii, pi, pj, delta, estar, k_floor, inv_m):
+    """inv_m_i = 1 / max(sum_c 2 E* a_c, k_floor) (FIRE masses in units with dt = 1)."""
+    for i in range(inv_m.shape[0]):
+        inv_m[i] = 0.0
+    for k in range(pi.shape[0]):
+        if delta[k] > 0.0:
+            i = pi[k]
+            j = pj[k]
+            kn = 2.0 * estar * math.sqrt(radii[i] * radii[j] / (radii[i] + radii[j]) * delta[k])
+            inv_m[i] += kn
+            inv_m[j] += kn
+    for i in range(inv_m.shape[0]):
+        inv_m[i] = 1.0 / max(inv_m[i], k_floor)
+
+
+@nb.njit(cache=True)
+def fire(nmax, x, v, F, x_build, half_skin, inv_m, k_floor, max_move, mobile, masses, gravity,
+         fscale_inv, tol, radii, pi, pj, ps, box, ft, fn_out, delta_out, estar, state, du, dth,
+         zero, stats):
+    """FIRE energy minimisation of frictionless Hertz grains (translations only).
+
+    FIRE (Bitzek et al., PRL 97, 170201 (2006)) with the backtracking of
+    FIRE 2.0 (Guenole et al., Comput. Mater. Sci. 175, 109584 (2020)).
+    ``state`` = [dt, alpha, n_positive, dt_max, n_resets]. The masses are
+    scaled to the local stiffness, 1/inv_m_i = max(sum_c k_n,c, k_floor) with
+    time in units where the stable step is ~1, recomputed every step; no grain
+    moves more than ``max_move`` per step; the FIRE mixing uses mass-weighted
+    norms (FIRE in the coordinates sqrt(m) x). Stops when
+    max_i |F_i| * fscale_inv[i] < tol over mobile grains (returns +steps), when
+    a grain left its skin (returns -steps) or after nmax steps (returns nmax).
+    """
+    n = x.shape[0]
+    h2 = half_skin * half_skin
+    _scaled_inverse_masses(radii, pi, pj, delta_out, estar, k_floor, inv_m)
+    dt = state[0]
+    alpha = state[1]
+    npos = state[2]
+    dt_max = state[3]
+    for step in range(1, nmax + 1):
+        pw = 0.0
+        vv = 0.0
+        ff = 0.0
+        # mass-weighted norms: FIRE in the coordinates sqrt(m) x
+        for i in range(n):
+            if mobile[i]:
+                for a in range(3):
+                    pw += F[i, a] * v[i, a]
+                    vv += v[i, a] * v[i, a] / inv_m[i]
+                    ff += F[i, a] * F[i, a] * inv_m[i]
+        if pw > 0.0:
+            scale = alpha * math.sqrt(vv / ff) if ff > 0.0 else 0.0
+            for i in range(n):
+                if mobile[i]:
+                    for a in range(3):
+                        v[i, a] = (1.0 - alpha) * v[i, a] + scale * F[i, a] * inv_m[i]
+            npos += 1
+            if npos > 5:
+                dt = min(dt * 1.1, dt_max)
+                alpha *= 0.99
+        else:
+            npos = 0
+            state[4] += 1.0
+            dt *= 0.5
+            alpha = 0.1
+            for i in range(n):
+                if mobile[i]:
+                    for a in range(3):
+                        x[i, a] -= 0.5 * dt * v[i, a]
+                        v[i, a] = 0.0
+        for i in range(n):
+            if mobile[i]:
+                s2 = 0.0
+                for a in range(3):
+                    v[i, a] += dt * F[i, a] * inv_m[i]
+                    s2 += v[i, a] * v[i, a]
+                move = dt * math.sqrt(s2)
+                if move > max_move:
+                    for a in range(3):
+                        v[i, a] *= max_move / move
+                for a in range(3):
+                    du[i, a] = dt * v[i, a]
+                    x[i, a] += du[i, a]
+        contact_forces(x, du, dth, zero, zero, radii, pi, pj, ps, box, ft, fn_out, delta_out,
+                       estar, 0.0, 0.0, 0, 0.0, 0.0, F, zero, stats)
+        _scaled_inverse_masses(radii, pi, pj, delta_out, estar, k_floor, inv_m)
+        worst = 0.0
+        for i in range(n):
+            if mobile[i]:
+                s = 0.0
+                for a in range(3):
+                    F[i, a] += masses[i] * gravity[a]
+                    s += F[i, a] * F[i, a]
+                s = math.sqrt(s) * fscale_inv[i]
+                if s > worst:
+                    worst = s
+        state[0] = dt
+        state[1] = alpha
+        state[2] = npos
+        if worst < tol:
+            return step
+        for i in range(n):
+            e0 = x[i, 0] - x_build[i, 0]
+            e1 = x[i, 1] - x_build[i, 1]
+            e2 = x[i, 2] - x_build[i, 2]
+            if e0 * e0 + e1 * e1 + e2 * e2 > h2:
+                return -step
+    return nmax

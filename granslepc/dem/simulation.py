@@ -1,0 +1,599 @@
+"""The DEM state and its time stepping: :class:`Simulation` and :class:`DemDamping`.
+
+Spheres interact by Hertz normal forces and incremental Mindlin tangential
+springs with a Coulomb cap (PHYSICS.md section 2; the formulas are in
+:mod:`granslepc.dem.kernels`). Translations and rotations are integrated with
+velocity Verlet; fixed grains (the walls of the cup) follow a prescribed
+displacement. The force routine is also exposed as a quasi-static increment,
+:meth:`Simulation.displace`, so that the linear model can be checked against
+finite differences of exactly the forces the DEM integrates.
+
+Time step (PHYSICS.md section 8)
+--------------------------------
+Velocity Verlet with dashpots is stable for dt < (2/omega_max)(sqrt(1+zeta^2) - zeta).
+omega_max^2 is bounded (Gershgorin) by 7 max_i sum_c (k_n,c + k_t,c) / m_i over
+the contacts of grain i (translations and rotations, I = 2/5 m R^2), with the
+tangent stiffnesses k_n = 2 E* a, k_t = 8 G* a; the damping rate likewise by
+gamma = 7 max_i sum_c (c_n,c + c_t,c) / m_i, zeta = gamma / (2 omega_max).
+The automatic step is ``dt_safety`` (default 0.5) times this bound, evaluated
+for the current contacts and, so that new contacts stay resolved, for a
+reference overlap (the Hertz overlap carrying ten grain weights). The dashpots
+are explicit: at large xi the step shrinks like 1/(xi omega_max^2); there is
+no implicit treatment (use the frequency-domain linear model there).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from ..packing import Packing
+from . import kernels
+from .neighbours import build_pairs, transfer_history
+
+__all__ = ["Simulation", "DemDamping", "Contacts"]
+
+log = logging.getLogger(__name__)
+
+_MODELS = ("constant", "proportional", "contact")
+
+
+@dataclass(frozen=True)
+class DemDamping:
+    """Contact dashpots of the DEM, on the relative velocity of the contact points.
+
+    Parameters
+    ----------
+    model : {"constant", "proportional", "contact"}
+        ``constant``: coefficients ``normal`` and ``tangential`` in N s/m.
+        ``proportional``: c_n = xi k_n, c_t = xi k_t with the tangent stiffnesses
+        of each contact at its current overlap, k_n = dF_n/d delta = 2 E* a,
+        k_t = 8 G* a (the DEM counterpart of B = xi K).
+        ``contact`` (the paper's, eq. for F_diss): c_n = xi mean(k_n),
+        c_t = xi mean(k_t), the means over the contacts of the packing the
+        :class:`Simulation` starts from (taken once), or ``kn_mean``/``kt_mean``
+        in N/m if given (e.g. from the linear model, for an exact comparison).
+    xi : float
+        Damping time in s (proportional and contact models).
+    normal, tangential : float
+        Dashpot coefficients in N s/m (constant model).
+    kn_mean, kt_mean : float or None
+        Mean tangent stiffnesses in N/m for the contact model.
+    """
+
+    model: str = "constant"
+    xi: float = 0.0
+    normal: float = 0.0
+    tangential: float = 0.0
+    kn_mean: float | None = None
+    kt_mean: float | None = None
+
+    def __post_init__(self):
+        if self.model not in _MODELS:
+            raise InputError(f"DemDamping.model must be one of {_MODELS}, got {self.model!r}")
+        for name in ("xi", "normal", "tangential", "kn_mean", "kt_mean"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if not (isinstance(value, (int, float, np.floating, np.integer))
+                    and math.isfinite(value) and value >= 0):
+                raise InputError(f"DemDamping.{name} must be a finite number >= 0, got {value!r}")
+
+    @classmethod
+    def constant(cls, normal: float, tangential: float | None = None) -> DemDamping:
+        """Constant dashpots ``normal`` (and ``tangential``, default = normal) in N s/m."""
+        return cls("constant", normal=normal, tangential=normal if tangential is None
+                   else tangential)
+
+    @classmethod
+    def proportional(cls, xi: float) -> DemDamping:
+        """Per-contact dashpots xi times the contact's tangent stiffnesses (xi in s)."""
+        return cls("proportional", xi=xi)
+
+    @classmethod
+    def contact(cls, xi: float, kn_mean: float | None = None,
+                kt_mean: float | None = None) -> DemDamping:
+        """The paper's dashpots xi times the mean tangent stiffnesses (xi in s)."""
+        return cls("contact", xi=xi, kn_mean=kn_mean, kt_mean=kt_mean)
+
+
+@dataclass(frozen=True)
+class Contacts:
+    """The touching pairs of a state (overlap > 0).
+
+    Attributes
+    ----------
+    i, j : ndarray of int, shape (n_contacts,)
+        Grain indices, i < j.
+    image : ndarray of int, shape (n_contacts, 3)
+        Periodic image of j: branch = x_j + image * box - x_i.
+    branch : ndarray, shape (n_contacts, 3)
+        Vector from the centre of i to the centre of (the image of) j, m.
+    overlap : ndarray, shape (n_contacts,)
+        delta = R_i + R_j - |branch|, m.
+    normal_force : ndarray, shape (n_contacts,)
+        Hertz force magnitude, N (repulsive, without dashpots).
+    tangential_force : ndarray, shape (n_contacts, 3)
+        Spring force on j, N (without dashpots).
+    """
+
+    i: np.ndarray
+    j: np.ndarray
+    image: np.ndarray
+    branch: np.ndarray
+    overlap: np.ndarray
+    normal_force: np.ndarray
+    tangential_force: np.ndarray
+
+    def __len__(self):
+        return int(self.i.shape[0])
+
+
+def _check_number(name, value, *, allow_inf=False, positive=False):
+    if not isinstance(value, (int, float, np.floating, np.integer)) or math.isnan(value) or \
+            (not allow_inf and math.isinf(value)) or value < 0 or (positive and value == 0):
+        kind = "positive" if positive else ">= 0"
+        raise InputError(f"{name} must be a {'' if allow_inf else 'finite '}number {kind}, "
+                         f"got {value!r}")
+    return float(value)
+
+
+class Simulation:
+    """A running DEM of the grains of a packing.
+
+    Parameters
+    ----------
+    packing : Packing
+        Initial positions, radii, walls (``fixed``), box, periodicity, gravity and material.
+        Velocities start at zero, tangential springs unloaded.
+    mu : float
+        Coulomb friction coefficient; ``inf`` is perfect stick, 0 frictionless.
+    damping : DemDamping or None
+        Contact dashpots (None: undamped).
+    dt : float or None
+        Time step in s; None chooses it from the stability bound (module docstring).
+    gravity : array_like (3,) or None
+        Overrides ``packing.gravity`` (m/s^2).
+    skin : float or None
+        Verlet skin of the neighbour list in m (default 0.2 x the mean radius).
+    dt_safety : float
+        Fraction of the stability bound used by the automatic step.
+
+    Notes
+    -----
+    ``positions`` are unwrapped along periodic axes (a grain that crosses the
+    box keeps a continuous trajectory); :meth:`to_packing` wraps them.
+    Periodic box lengths must exceed 2 (2 R_max + skin).
+    """
+
+    def __init__(self, packing: Packing, *, mu: float = math.inf,
+                 damping: DemDamping | None = None, dt: float | None = None, gravity=None,
+                 skin: float | None = None, dt_safety: float = 0.5):
+        if not isinstance(packing, Packing):
+            raise InputError(f"Simulation needs a Packing, got {type(packing).__name__}")
+        self.packing = packing
+        self.mu = _check_number("mu", mu, allow_inf=True)
+        if damping is not None and not isinstance(damping, DemDamping):
+            raise InputError(f"damping must be a DemDamping or None, got {damping!r}")
+        self.damping = damping
+        self.dt_safety = _check_number("dt_safety", dt_safety, positive=True)
+        grains = packing.grains
+        self._estar = grains.effective_young
+        self._gstar = grains.effective_shear
+        self.radii = np.array(packing.radii, dtype=float)
+        self.masses = grains.mass(self.radii)
+        self.inertia = grains.inertia(self.radii)
+        self.fixed = np.array(packing.fixed, dtype=bool)
+        self._mobile = ~self.fixed
+        self._inv_m = 1.0 / self.masses
+        self._inv_I = 1.0 / self.inertia
+        self.box = np.array(packing.box, dtype=float)
+        self.periodic = np.array(packing.periodic, dtype=bool)
+        g = packing.gravity if gravity is None else gravity
+        self.gravity = np.array(g, dtype=float).reshape(3)
+        if not np.isfinite(self.gravity).all():
+            raise InputError(f"gravity must be finite, got {self.gravity}")
+        self.skin = 0.2 * float(self.radii.mean()) if skin is None else \
+            _check_number("skin", skin, positive=True)
+        self._check_box()
+        n = self.radii.shape[0]
+        self._x = np.array(packing.positions, dtype=float, order="C")
+        self._v = np.zeros((n, 3))
+        self._w = np.zeros((n, 3))
+        self._F = np.zeros((n, 3))
+        self._T = np.zeros((n, 3))
+        self._du = np.zeros((n, 3))
+        self._dth = np.zeros((n, 3))
+        self._wall_du = np.zeros((n, 3))
+        self._stats = np.zeros(4)
+        self._energy = np.zeros(1)
+        self._pairs = (np.empty(0, np.int64), np.empty(0, np.int64), np.empty((0, 3), np.int64))
+        self._ft = np.zeros((0, 3))
+        self._damp_mode, self._cn, self._ct = 0, 0.0, 0.0
+        self._rebuild()
+        self._evaluate(np.zeros((n, 3)), np.zeros((n, 3)))
+        self._damp_mode, self._cn, self._ct = self._resolve_damping()
+        self._evaluate(np.zeros((n, 3)), np.zeros((n, 3)))
+        self.n_steps = 0
+        self._t0 = 0.0
+        self._wall_motion = None
+        if dt is None:
+            self.dt = self.stable_dt()
+        else:
+            self.dt = _check_number("dt", dt, positive=True)
+            bound = self.stable_dt() / self.dt_safety
+            if self.dt > bound:
+                log.warning("dt = %.3g s exceeds the velocity-Verlet stability bound %.3g s "
+                            "for the current contacts and damping", self.dt, bound)
+
+    # -- set-up ---------------------------------------------------------------
+    def _check_box(self):
+        cut = 2.0 * float(self.radii.max()) + self.skin
+        for axis in np.flatnonzero(self.periodic):
+            if self.box[axis] <= 2.0 * cut:
+                raise InputError(
+                    f"periodic box length {self.box[axis]:.4g} m along {'xyz'[axis]} must exceed "
+                    f"2 (2 R_max + skin) = {2 * cut:.4g} m (one periodic image per pair)")
+
+    def _resolve_damping(self):
+        d = self.damping
+        if d is None:
+            return 0, 0.0, 0.0
+        if d.model == "constant":
+            return 0, float(d.normal), float(d.tangential)
+        if d.model == "proportional":
+            return 1, float(d.xi), float(d.xi)
+        kn_mean, kt_mean = d.kn_mean, d.kt_mean
+        if kn_mean is None or kt_mean is None:
+            c = self.contacts()
+            if len(c) == 0:
+                raise InputError("the 'contact' damping model needs contacts to average the "
+                                 "stiffness over (or give kn_mean and kt_mean)")
+            rstar = self.radii[c.i] * self.radii[c.j] / (self.radii[c.i] + self.radii[c.j])
+            a = np.sqrt(rstar * c.overlap)
+            kn_mean = float(np.mean(2.0 * self._estar * a)) if kn_mean is None else kn_mean
+            kt_mean = float(np.mean(8.0 * self._gstar * a)) if kt_mean is None else kt_mean
+        self.contact_stiffness_means = (float(kn_mean), float(kt_mean))
+        return 0, float(d.xi) * kn_mean, float(d.xi) * kt_mean
+
+    def _rebuild(self):
+        new = build_pairs(self._x, self.radii, self.box, self.periodic, self.skin)
+        n = self.radii.shape[0]
+        self._ft = transfer_history(n, (*self._pairs, self._ft), new)
+        self._pairs = new
+        self._fn = np.zeros(new[0].shape[0])
+        self._delta = np.zeros(new[0].shape[0])
+        self._x_build = self._x.copy()
+
+    def _far(self):
+        return bool((((self._x - self._x_build) ** 2).sum(axis=1) > (0.5 * self.skin) ** 2).any())
+
+    def _evaluate(self, du, dth):
+        pi, pj, ps = self._pairs
+        kernels.contact_forces(self._x, du, dth, self._v, self._w, self.radii, pi, pj, ps,
+                               self.box, self._ft, self._fn, self._delta, self._estar,
+                               self._gstar, self.mu, self._damp_mode, self._cn, self._ct, self._F, self._T,
+                               self._stats)
+        self._F[self._mobile] += self.masses[self._mobile, None] * self.gravity
+
+    # -- state ----------------------------------------------------------------
+    @property
+    def positions(self) -> np.ndarray:
+        """Centres, shape (n, 3), m (unwrapped along periodic axes; writable view)."""
+        return self._x
+
+    @property
+    def velocities(self) -> np.ndarray:
+        """Translational velocities, shape (n, 3), m/s (writable view)."""
+        return self._v
+
+    @property
+    def angular_velocities(self) -> np.ndarray:
+        """Angular velocities, shape (n, 3), rad/s (writable view)."""
+        return self._w
+
+    @property
+    def time(self) -> float:
+        """Simulated time in s."""
+        return self._t0 + self.n_steps * self.dt
+
+    @property
+    def n_grains(self) -> int:
+        """Number of grains (walls included)."""
+        return self.radii.shape[0]
+
+    def copy(self) -> Simulation:
+        """An independent copy of the whole state (positions, velocities, springs, time)."""
+        new = object.__new__(Simulation)
+        for key, value in self.__dict__.items():
+            if isinstance(value, np.ndarray):
+                value = value.copy()
+            elif isinstance(value, tuple):
+                value = tuple(v.copy() if isinstance(v, np.ndarray) else v for v in value)
+            new.__dict__[key] = value
+        return new
+
+    # -- dynamics -------------------------------------------------------------
+    def stable_dt(self) -> float:
+        """``dt_safety`` times the velocity-Verlet stability bound (module docstring), in s."""
+        c = self.contacts()
+        n = self.n_grains
+        g = float(np.linalg.norm(self.gravity))
+        rstar_ref = 0.5 * self.radii
+        f_ref = 10.0 * self.masses * max(g, 9.8)
+        delta_ref = (f_ref / (4.0 / 3.0 * self._estar * np.sqrt(rstar_ref))) ** (2.0 / 3.0)
+        a_ref = np.sqrt(rstar_ref * delta_ref)
+        ksum = 6.0 * (2.0 * self._estar + 8.0 * self._gstar) * a_ref
+        csum = np.zeros(n)
+        if len(c):
+            rstar = self.radii[c.i] * self.radii[c.j] / (self.radii[c.i] + self.radii[c.j])
+            a = np.sqrt(rstar * c.overlap)
+            kc = (2.0 * self._estar + 8.0 * self._gstar) * a
+            kcont = np.bincount(c.i, kc, n) + np.bincount(c.j, kc, n)
+            ksum = np.maximum(ksum, kcont)
+            if self._damp_mode == 1:
+                cc = self._cn * 2.0 * self._estar * a + self._ct * 8.0 * self._gstar * a
+            else:
+                cc = np.full(len(c), self._cn + self._ct)
+            csum = np.bincount(c.i, cc, n) + np.bincount(c.j, cc, n)
+        if self._damp_mode == 1:
+            csum = np.maximum(csum, self._cn * ksum)
+        else:
+            csum = np.maximum(csum, 6.0 * (self._cn + self._ct))
+        omega = math.sqrt(7.0 * float(np.max(ksum / self.masses)))
+        gamma = 7.0 * float(np.max(csum / self.masses))
+        zeta = gamma / (2.0 * omega)
+        return self.dt_safety * 2.0 / omega * (math.sqrt(1.0 + zeta * zeta) - zeta)
+
+    def move_fixed(self, displacement) -> None:
+        """Prescribe the motion of the fixed grains.
+
+        Parameters
+        ----------
+        displacement : callable or None
+            ``displacement(t)`` returns the displacement in m of the fixed grains
+            from where they are now, at time ``t`` (s): shape (3,) (all walls
+            together) or (n_fixed, 3). The walls do not rotate; their velocity
+            during a step is the step's displacement over dt. None stops them.
+        """
+        if displacement is None:
+            self._wall_motion = None
+            return
+        if not callable(displacement):
+            raise InputError("move_fixed needs a callable displacement(t) or None")
+        d0 = np.broadcast_to(np.asarray(displacement(self.time), dtype=float),
+                             (int(self.fixed.sum()), 3))
+        self._wall_motion = (displacement, self._x[self.fixed].copy() - d0)
+
+    def step(self) -> None:
+        """Advance by one time step."""
+        self.run(steps=1)
+
+    def run(self, steps: int | None = None, until: float | None = None, callback=None,
+            callback_every: int = 1) -> None:
+        """Advance by ``steps`` time steps, or up to time ``until`` (s).
+
+        ``callback(sim)``, if given, is called every ``callback_every`` steps.
+        """
+        if (steps is None) == (until is None):
+            raise InputError("run needs exactly one of steps= or until=")
+        if steps is None:
+            if not math.isfinite(until):
+                raise InputError(f"until must be finite, got {until!r}")
+            steps = max(0, int(math.ceil((until - self.time) / self.dt - 1e-9)))
+        if int(steps) != steps or steps < 0:
+            raise InputError(f"steps must be a non-negative integer, got {steps!r}")
+        steps = int(steps)
+        every = int(callback_every)
+        if every < 1:
+            raise InputError(f"callback_every must be >= 1, got {callback_every!r}")
+        remaining = steps
+        next_callback = every
+        while remaining > 0:
+            chunk = remaining
+            if callback is not None:
+                chunk = min(chunk, next_callback)
+            if self._wall_motion is not None:
+                chunk = 1
+                func, ref = self._wall_motion
+                target = ref + np.broadcast_to(np.asarray(func(self.time + self.dt), dtype=float),
+                                               ref.shape)
+                self._wall_du[self.fixed] = target - self._x[self.fixed]
+            done = self._advance(chunk)
+            if self._wall_motion is not None:
+                self._wall_du[:] = 0.0
+            remaining -= done
+            next_callback -= done
+            if self._far():
+                self._rebuild()
+            if callback is not None and next_callback == 0:
+                callback(self)
+                next_callback = every
+
+    def _advance(self, nsteps):
+        pi, pj, ps = self._pairs
+        done = kernels.advance(
+            nsteps, self.dt, self._x, self._v, self._w, self._F, self._T, self._x_build,
+            0.5 * self.skin, self._inv_m, self._inv_I, self._mobile, self.masses, self.gravity,
+            self._wall_du, self.radii, pi, pj, ps, self.box, self._ft, self._fn, self._delta,
+            self._estar, self._gstar, self.mu, self._damp_mode, self._cn, self._ct, self._du,
+            self._dth, self._stats, self._energy)
+        self.n_steps += done
+        return done
+
+    def displace(self, du, dtheta) -> None:
+        """Quasi-static increment: move every grain by ``du`` and rotate it by ``dtheta``.
+
+        Mobile and fixed grains alike move by ``du`` (n, 3) in m and rotate by
+        ``dtheta`` (n, 3) in rad; the tangential springs are updated exactly as
+        in a time step (rotated with the contact, then -k_t times the
+        tangential relative displacement of the contact points). Velocities are
+        not changed (dashpots act on the current velocities, zero when at rest).
+        Afterwards :meth:`forces` and :meth:`torques` give the new forces.
+        """
+        n = self.n_grains
+        du = np.ascontiguousarray(np.broadcast_to(np.asarray(du, dtype=float), (n, 3)))
+        dth = np.ascontiguousarray(np.broadcast_to(np.asarray(dtheta, dtype=float), (n, 3)))
+        if not (np.isfinite(du).all() and np.isfinite(dth).all()):
+            raise InputError("displace needs finite du and dtheta")
+        self._x += du
+        if self._far():
+            self._rebuild()
+        self._evaluate(du, dth)
+
+    # -- forces and energies --------------------------------------------------
+    def forces(self) -> np.ndarray:
+        """Total force on every grain, shape (n, 3), N.
+
+        Contacts (springs and dashpots) plus gravity for mobile grains; for
+        fixed grains the force the other grains exert on them (no gravity).
+        """
+        return self._F.copy()
+
+    def torques(self) -> np.ndarray:
+        """Total contact torque on every grain about its centre, shape (n, 3), N m."""
+        return self._T.copy()
+
+    def wall_force(self) -> np.ndarray:
+        """Total force the grains exert on the fixed grains, shape (3,), N."""
+        return self._F[self.fixed].sum(axis=0)
+
+    def kinetic_energy(self) -> float:
+        """Translational plus rotational kinetic energy of the mobile grains, J."""
+        m = self._mobile
+        return float(0.5 * (self.masses[m] * (self._v[m] ** 2).sum(axis=1)).sum()
+                     + 0.5 * (self.inertia[m] * (self._w[m] ** 2).sum(axis=1)).sum())
+
+    def elastic_energy(self) -> float:
+        """Hertz energy (8/15) E* sqrt(R*) delta^{5/2} plus |F_t|^2/(2 k_t), summed, J."""
+        return float(self._stats[kernels.ELASTIC])
+
+    def gravitational_energy(self) -> float:
+        """-sum_i m_i g . x_i over the mobile grains, J."""
+        m = self._mobile
+        return float(-(self.masses[m] * (self._x[m] @ self.gravity)).sum())
+
+    @property
+    def dissipated_energy(self) -> float:
+        """Energy dissipated by dashpots and Coulomb slip since the start, J."""
+        return float(self._energy[0])
+
+    def total_energy(self) -> float:
+        """Kinetic + elastic + gravitational energy, J (dissipation not included)."""
+        return self.kinetic_energy() + self.elastic_energy() + self.gravitational_energy()
+
+    def contacts(self) -> Contacts:
+        """The pairs that touch now (see :class:`Contacts`)."""
+        pi, pj, ps = self._pairs
+        on = self._delta > 0
+        i, j, s = pi[on], pj[on], ps[on]
+        branch = self._x[j] + s * self.box - self._x[i]
+        return Contacts(i=i, j=j, image=s, branch=branch, overlap=self._delta[on].copy(),
+                        normal_force=self._fn[on].copy(), tangential_force=self._ft[on].copy())
+
+    def coordination(self) -> np.ndarray:
+        """Number of contacts of every grain, shape (n,)."""
+        c = self.contacts()
+        n = self.n_grains
+        return np.bincount(c.i, minlength=n) + np.bincount(c.j, minlength=n)
+
+    def max_unbalanced_ratio(self) -> float:
+        """max over mobile grains of |F_i| / (m_i |g|): the static-equilibrium figure."""
+        g = float(np.linalg.norm(self.gravity))
+        if g == 0:
+            raise InputError("max_unbalanced_ratio needs gravity (it is relative to the weight)")
+        m = self._mobile
+        if not m.any():
+            return 0.0
+        return float((np.linalg.norm(self._F[m], axis=1) / (self.masses[m] * g)).max())
+
+    def stress(self) -> np.ndarray:
+        """Contact stress sigma_ab = (1/V) sum_c f_a d_b of a fully periodic box, (3, 3), Pa.
+
+        f is the force on j (springs, no dashpots), d the branch vector from i
+        to j; compression positive, so the pressure is trace / 3.
+        """
+        c = self.contacts()
+        f = c.normal_force[:, None] * c.branch / np.linalg.norm(c.branch, axis=1)[:, None] \
+            + c.tangential_force
+        return f.T @ c.branch / float(np.prod(self.box))
+
+    def pressure(self) -> float:
+        """Mean contact pressure trace(stress)/3 of a fully periodic box, Pa."""
+        return float(np.trace(self.stress()) / 3.0)
+
+    def to_packing(self, metadata=None) -> Packing:
+        """The current positions as a :class:`Packing` (wrapped into the periodic box)."""
+        x = self._x.copy()
+        for axis in np.flatnonzero(self.periodic):
+            L = self.box[axis]
+            x[:, axis] -= np.floor(x[:, axis] / L) * L
+            x[:, axis] = np.where(x[:, axis] >= L, x[:, axis] - L, x[:, axis])
+        p = self.packing
+        return Packing(positions=x, radii=self.radii, fixed=self.fixed, box=self.box,
+                       periodic=self.periodic, gravity=self.gravity, grains=p.grains,
+                       metadata=dict(p.metadata) if metadata is None else metadata)
+
+    # -- used by the packing protocol -----------------------------------------
+    def _scale(self, factor: float) -> None:
+        """Affine rescaling of positions and box by ``factor`` (springs unchanged)."""
+        self._x *= factor
+        self.box = self.box * factor
+        self._check_box()
+        self._rebuild()
+        n = self.n_grains
+        self._evaluate(np.zeros((n, 3)), np.zeros((n, 3)))
+
+    def _fire(self, tol, fscale_inv, max_steps, dt_max, k_floor):
+        """FIRE minimisation, frictionless, translations only (see kernels.fire).
+
+        The FIRE masses are scaled to the local stiffness, m_i = dt_max^2 *
+        max(sum_c k_n,c, k_floor), recomputed every step (dynamic-relaxation mass
+        scaling), so that
+        every grain has the same local frequency and a grain held by a few soft
+        contacts moves as fast as a grain in a stiff cluster; the minimum, and
+        the equilibrium reached, do not depend on these masses. Returns
+        (converged, steps).
+        """
+        n = self.n_grains
+        state = np.array([0.1 * dt_max, 0.1, 0.0, dt_max, 0.0])
+        zero = np.zeros((n, 3))
+        self._v[:] = 0.0
+        self._w[:] = 0.0
+        self._ft[:] = 0.0
+        mu, self.mu = self.mu, 0.0
+        self._evaluate(zero, zero)
+        self.mu = mu
+        total = 0
+        inv_m = np.empty(n)
+        max_move = 0.02 * float(self.radii.min())
+        while total < max_steps:
+            pi, pj, ps = self._pairs
+            zero_ft = np.zeros((pi.shape[0], 3))
+            r = kernels.fire(max_steps - total, self._x, self._v, self._F, self._x_build,
+                             0.5 * self.skin, inv_m, k_floor, max_move, self._mobile,
+                             self.masses, self.gravity, fscale_inv, tol, self.radii, pi, pj, ps,
+                             self.box, zero_ft, self._fn, self._delta, self._estar, state,
+                             self._du, zero, np.zeros((n, 3)), self._stats)
+            total += abs(r)
+            if r < 0:
+                self._rebuild()
+                continue
+            break
+        self._v[:] = 0.0
+        self._ft[:] = 0.0
+        self.fire_resets = int(state[4])
+        return self._converged(tol, fscale_inv), total
+
+    def _converged(self, tol, fscale_inv):
+        m = self._mobile
+        return bool((np.linalg.norm(self._F[m], axis=1) * fscale_inv[m]).max() < tol) \
+            if m.any() else True
+
+    def __repr__(self):
+        return (f"Simulation(n_grains={self.n_grains}, n_fixed={int(self.fixed.sum())}, "
+                f"mu={self.mu}, damping={self.damping}, dt={self.dt:.3g}, time={self.time:.3g})")
