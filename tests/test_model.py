@@ -2,6 +2,7 @@
 finite differences of the DEM forces, export, bad input."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,6 +20,13 @@ from granslepc.testing import column_lattice, grain_on_wall, rattler_packing, sy
 
 EPS = np.finfo(float).eps
 SELF = PETSc.COMM_SELF
+DATA = Path(__file__).resolve().parents[1] / "data"
+
+
+@pytest.fixture(scope="module")
+def settled():
+    """The shipped 14-grain packing, settled by the DEM with friction (mu = 0.5)."""
+    return Packing.load(DATA / "packing_N14.h5")
 
 
 @pytest.fixture(scope="module")
@@ -290,7 +298,7 @@ def _dem_jacobian_error(packing, model, friction, rng, n_dirs=3):
     ids = model.grain_ids
     L0 = model.length_unit
     _, _, K = model.to_scipy()
-    h = 1e-3 * model.network.overlaps.min()
+    h = 0.05 * model.network.overlaps.min()
     worst = 0.0
 
     def response(u):
@@ -320,21 +328,63 @@ def _dem_jacobian_error(packing, model, friction, rng, n_dirs=3):
 
 
 @pytest.mark.parametrize("friction", ["slip", "stick"])
-def test_k_is_the_jacobian_of_the_dem_forces(friction):
-    """K = -d(F, T)/d(u, theta) of the DEM's force routine, to 1e-6 relative (2-norm).
+def test_k_is_the_jacobian_of_the_dem_forces_on_a_settled_packing(friction, settled):
+    """K = -d(F, T)/d(u, theta) of the DEM's force routine, to 1e-6 relative (2-norm),
+    on the shipped settled packing (overlaps 6e-11 .. 4e-8 m: the finite differences
+    are limited by the rounding of the positions, eps |x| / h ~ 3e-7)."""
+    rng = np.random.default_rng(3)
+    # rattlers kept (unregularised): the DEM's forces include all contacts
+    opts = dict(friction=friction, rattlers="keep", regularization=0.0, comm=SELF)
+    for prestress in (True, False):
+        model = LinearModel.from_packing(settled, prestress=prestress, **opts)
+        assert _dem_jacobian_error(settled, model, friction, rng) <= 1e-6
 
-    The DEM starts with unloaded tangential springs, so with the normal prestress
-    term the linearization is exact; without it K misses -(f/r) P, of relative
-    size ~ delta / R (here ~1e-3, so the test can tell).
-    """
+
+@pytest.mark.parametrize("friction", ["slip", "stick"])
+def test_k_is_the_jacobian_of_the_dem_forces_with_prestress(friction):
+    """Large overlaps (a synthetic packing, delta up to ~2e-5 m): K with the prestress term
+    is the Jacobian to 1e-7; without it K misses -(f/r) P, of relative size ~ delta / R,
+    which the same comparison detects (> 1e-4)."""
     packing = synthetic_packing(300, seed=11).packing
     rng = np.random.default_rng(3)
-    # rattlers kept (unregularised): the DEM's forces include their contacts
     opts = dict(friction=friction, rattlers="keep", regularization=0.0, comm=SELF)
     model = LinearModel.from_packing(packing, prestress=True, **opts)
-    assert _dem_jacobian_error(packing, model, friction, rng) <= 1e-6
+    assert _dem_jacobian_error(packing, model, friction, rng) <= 1e-7
     plain = LinearModel.from_packing(packing, prestress=False, **opts)
-    assert _dem_jacobian_error(packing, plain, friction, rng, n_dirs=1) > 1e-5
+    assert _dem_jacobian_error(packing, plain, friction, rng, n_dirs=1) > 1e-4
+
+
+# -- the shipped packings -------------------------------------------------------------
+
+def test_settled_packing_with_friction_has_no_rattlers(settled):
+    """The 14-grain packing settled with friction: held with friction, floppy without."""
+    model = LinearModel.from_packing(settled, friction="stick", comm=SELF)
+    assert model.removed_rattlers.size == 0 and model.n_grains == settled.n_mobile
+    M, _, K = model.to_scipy()
+    lam = sl.eigh(K.toarray(), M.toarray(), eigvals_only=True)
+    assert lam[0] > 1e-9 * lam[-1]
+    with pytest.raises(InputError, match="all 14 mobile grains are rattlers"):
+        LinearModel.from_packing(settled, friction="slip", comm=SELF)
+
+
+@pytest.mark.parametrize("friction", ["slip", "stick"])
+def test_shipped_400_grain_packing(friction):
+    """data/packing_N400.h5: positive definite after rattler removal, M_eff(0) = mobile mass."""
+    packing = Packing.load(DATA / "packing_N400.h5")
+    model = LinearModel.from_packing(packing, friction=friction,
+                                     damping=Damping("contact", 1e-4), comm=SELF)
+    if friction == "stick":
+        assert model.removed_rattlers.size == 0
+    else:
+        assert 0 < model.removed_rattlers.size < packing.n_mobile // 4
+    M, B, K = model.to_scipy()
+    assert abs(K - K.T).max() <= 4 * EPS * abs(K).max()
+    lam = sl.eigh(K.toarray(), M.toarray(), eigvals_only=True)
+    assert lam[0] > 1e-12 * lam[-1]
+    f0 = model.vector_to_numpy(model.wall_force(0.0)).real
+    u = spla.spsolve(K.tocsc(), f0)
+    m_eff = model.vector_to_numpy(model.mass_weights).real @ u * model.mass_unit
+    assert m_eff == pytest.approx(model.total_mass, rel=10 * (lam[-1] / lam[0]) * EPS)
 
 
 # -- export --------------------------------------------------------------------------
