@@ -16,14 +16,31 @@ Two counts, neither using the computed eigenpairs:
 ``contour`` (general damping)
     The argument principle: the number of zeros of ``det P`` inside a
     rectangle ``[a, b] x [-beta/2 - h, h]`` is the winding number of
-    ``det P(z)`` along its boundary. ``beta = ||B||_2 / lambda_min(M)`` bounds
+    ``det P(z)`` along its boundary. Given a list of computed eigenvalues
+    ``w_k`` the winding number of ``q(z) = det P(z) / prod_k (z - w_k)`` is
+    counted instead and the ``w_k`` inside are added: the count is the same
+    (``det P`` decides it), but when the list is complete q's phase is smooth
+    and a few dozen boundary points resolve it, while the phase of ``det P``
+    alone turns by 2 pi per enclosed mode (at least 16 points per mode). A mode
+    missing from the list adds one 2 pi turn of q's phase, concentrated near
+    it, which the adaptive sampling resolves. ``beta = ||B||_2 / lambda_min(M)`` bounds
     ``-Im omega`` times 2 for every mode with Re omega != 0 (see
     ``QuadraticEigenproblem.damping_bound``), and no mode has Im omega > 0
     when B and K are positive semidefinite, so the rectangle holds exactly the
     window's modes. The phase of ``det P(z)`` comes from a sparse LU (SuperLU,
     rank 0) as the sum of the arguments of U's diagonal plus the permutation
-    signs; the boundary is sampled adaptively until every step changes the
-    phase by less than 0.4 rad and agrees with its two halves. Valid when B, K
+    signs. The phase's rate along the boundary comes without any 2 pi
+    ambiguity from the Cauchy-Riemann equations, as minus the rate of change
+    of ``log|q|`` along the inward normal (one extra evaluation per point); a
+    step is accepted when Simpson's and the trapezoid rule's integrals of that
+    rate agree to 0.2 rad and the sampled phase change matches Simpson's to
+    0.3 rad modulo 2 pi, otherwise it is halved. This rules out the aliasing
+    (a change of 2 pi k + d read as d) that sampling the phase alone cannot
+    detect. It can still be fooled by two or more eigenvalues that sit much
+    closer to the boundary than a step length, between sample points, on the
+    same side: the 16 initial steps per edge, the deflation by the computed
+    list, and windows whose ends avoid eigenvalues make that unlikely, not
+    impossible. Valid when B, K
     are positive semidefinite and no eigenvalue lies within about 1e-9 |z| of
     the boundary (then the refinement cap is hit and an error names it).
 """
@@ -90,7 +107,8 @@ def _parity(perm: np.ndarray) -> int:
     return 1 if (n - cycles) % 2 == 0 else -1
 
 
-def _phase(M, B, K, z: complex) -> float:
+def _logdet(M, B, K, z: complex) -> complex:
+    """log det P(z) = log|det| + i arg (arg modulo 2 pi), from a sparse LU."""
     P = (z * z) * M + (1j * z) * B - K
     lu = spla.splu(sp.csc_matrix(P), permc_spec="COLAMD")
     d = lu.U.diagonal()
@@ -100,7 +118,7 @@ def _phase(M, B, K, z: complex) -> float:
     ang = float(np.sum(np.angle(d)))
     if sign < 0:
         ang += np.pi
-    return ang
+    return complex(float(np.sum(np.log(np.abs(d)))), ang)
 
 
 class _Singular(Exception):
@@ -111,55 +129,86 @@ def _wrap(x: float) -> float:
     return (x + np.pi) % (2 * np.pi) - np.pi
 
 
-def contour_count(M, B, K, a: float, b: float, beta: float, *, max_points=20000) -> int:
-    """Winding number of det P along ``[a, b] x [-beta/2 - h, h]`` (problem units).
+class Unresolved(AccuracyError):
+    """The phase along the contour needs more points than allowed (a list with
+    missing modes, or an eigenvalue on the contour)."""
 
-    M, B, K : scipy sparse (n, n). See the module docstring for validity.
+
+def contour_count(M, B, K, a: float, b: float, beta: float, *, known=None,
+                  max_points=None) -> int:
+    """Number of eigenvalues in ``[a, b] x [-beta/2 - h, h]`` by the argument principle.
+
+    M, B, K : scipy sparse (n, n); problem units. ``known``: computed
+    eigenvalues used to smooth the phase (module docstring); the result does
+    not depend on them unless the sampling fails, which raises.
+    ``max_points``: determinant evaluations allowed (default 1000 with a known
+    list, whose phase is smooth when complete, else 20000); beyond it
+    :class:`Unresolved` is raised.
     """
+    if max_points is None:
+        max_points = 1000 if known is not None else 20000
     h = 0.05 * (b - a) + 1e-3 * b
     lo, hi = -0.5 * beta * (1 + 1e-6) - h, h
+    known = np.zeros(0, complex) if known is None else np.asarray(known, complex)
+    inside = int(np.sum((known.real >= a) & (known.real <= b) & (known.imag >= lo)
+                        & (known.imag <= hi)))
     corners = [complex(a, hi), complex(a, lo), complex(b, lo), complex(b, hi)]
     scale = max(abs(c) for c in corners)
     cache = {}
     budget = [max_points]
 
-    def phase(z):
+    def logq(z):
         if z not in cache:
             budget[0] -= 1
             if budget[0] < 0:
-                raise AccuracyError(
+                raise Unresolved(
                     f"window count: more than {max_points} determinant evaluations on the "
                     f"contour around Re omega in [{a:.6g}, {b:.6g}]; an eigenvalue lies "
-                    "(almost) on the window edge: move the window ends slightly")
+                    "(almost) on the window edge, or modes are missing from the list: move the "
+                    "window ends slightly, or raise window_nev")
             try:
-                cache[z] = _phase(M, B, K, z)
+                val = _logdet(M, B, K, z)
             except _Singular:
                 raise AccuracyError(f"window count: P is singular at {z:.6g} on the contour; "
                                     "move the window ends slightly") from None
+            cache[z] = val - complex(np.sum(np.log(np.abs(z - known))),
+                                     np.sum(np.angle(z - known)))
         return cache[z]
+
+    eps_n = 1e-7 * scale
+
+    def rate(z, t):
+        """d arg q / ds along the unit tangent t, by Cauchy-Riemann from the
+        change of log|q| along the inward normal i t (no 2 pi ambiguity)."""
+        return -(logq(z + 1j * t * eps_n).real - logq(z).real) / eps_n
 
     total = 0.0
     for k in range(4):  # counter-clockwise: down the left edge, right, up, back left
         z1, z2 = corners[k], corners[(k + 1) % 4]
+        t = (z2 - z1) / abs(z2 - z1)
         m = 16
-        nodes = [z1 + (z2 - z1) * t for t in np.linspace(0.0, 1.0, m + 1)]
+        nodes = [z1 + (z2 - z1) * s for s in np.linspace(0.0, 1.0, m + 1)]
         stack = [(nodes[i], nodes[i + 1]) for i in range(m)][::-1]
         while stack:
             p, q = stack.pop()
+            length = abs(q - p)
             mid = 0.5 * (p + q)
-            d = _wrap(phase(q) - phase(p))
-            d1 = _wrap(phase(mid) - phase(p))
-            d2 = _wrap(phase(q) - phase(mid))
-            if abs(d1) < 0.4 and abs(d2) < 0.4 and abs(d1 + d2 - d) < 1e-6:
-                total += d1 + d2
+            rp, rm, rq = rate(p, t), rate(mid, t), rate(q, t)
+            trap = 0.5 * length * (rp + rq)
+            simpson = length * (rp + 4 * rm + rq) / 6
+            miss = _wrap(logq(q).imag - logq(p).imag - simpson)
+            # the wrapped phase change fixes the change modulo 2 pi; the rate
+            # integral (Simpson, checked against the trapezoid) picks the branch
+            if abs(simpson - trap) < 0.2 and abs(miss) < 0.3:
+                total += simpson + miss
             else:
-                if abs(q - p) < 1e-9 * scale:
+                if length < 1e-9 * scale:
                     raise AccuracyError(
                         f"window count: an eigenvalue lies within {1e-9 * scale:.2e} of the "
-                        f"contour near {mid:.6g}; move the window ends slightly")
+                        f"contour near {p:.6g}; move the window ends slightly")
                 stack.append((mid, q))
                 stack.append((p, mid))
     count = total / (2 * np.pi)
     if abs(count - round(count)) > 0.05:
         raise AccuracyError(f"window count: winding number {count:.4f} is not an integer")
-    return int(round(count))
+    return int(round(count)) + inside

@@ -153,10 +153,15 @@ def finalize(problem, omega, X, *, method, tol, vectors, options, on_inaccurate=
                    is_half=half, tol=tol)
 
 
-def _window_count(problem, a, b, how):
-    """Independent count of the modes with Re omega in [a, b] (problem units)."""
+def _window_count(problem, a, b, how, known=None):
+    """Independent count of the modes with Re omega in [a, b] (problem units).
+
+    known: computed eigenvalues (half set) that smooth the contour's phase.
+    """
     if how == "none":
         return None
+    if known is not None:
+        known = np.concatenate([known, -np.conj(known)])
     M, B, K = problem.to_scipy()
     mpi = problem.comm.tompi4py()
     if how == "auto":
@@ -170,7 +175,13 @@ def _window_count(problem, a, b, how):
                     raise InputError("window_count 'inertia' needs proportional damping")
                 result = counting.inertia_count(M, K, problem.xi, a, b)
             elif how == "contour":
-                result = counting.contour_count(M, B, K, a, b, beta)
+                try:
+                    result = counting.contour_count(M, B, K, a, b, beta, known=known)
+                except counting.Unresolved as exc:
+                    if known is None:
+                        raise
+                    log.info("%s", exc)
+                    result = -1  # unresolved: the list is incomplete (or a mode on the edge)
             else:
                 raise InputError(f"window_count must be auto, inertia, contour or none, "
                                  f"not {how!r}")
@@ -183,24 +194,42 @@ def _window_count(problem, a, b, how):
 
 
 def _pep_window(solver, problem, a, b, tol, nev_shift, rounds=3):
-    """March shifts across [a, b]; return every converged pair found. Problem units."""
+    """March shifts across [a, b]; yield every converged pair found so far. Problem units.
+
+    A shift sigma with nev pairs trusts the disk |w - sigma| < r (r: distance of
+    the nev-th nearest). Shifts sit in the middle of the band of Im omega seen
+    so far, of height H (plus a margin); a disk covers the band over a width
+    2 sqrt(r^2 - H^2/4), the step to the next shift. When r is too small for
+    the band, the shift is redone with twice the pairs. Each round that the
+    count rejects doubles the pairs per shift.
+    """
     ws, Xs = [], []
+    n2 = 2 * problem.n
     for _ in range(rounds):
         sigma = complex(a, 0.0)
+        lo_im, hi_im = None, None
         shifts = 0
+        nev = nev_shift
         while True:
-            w, X = solver.solve(sigma, min(nev_shift, problem.n), tol=tol)
+            w, X = solver.solve(sigma, min(nev, n2), tol=tol)
             w, X = to_half(w, X)
             ws.append(w)
             Xs.append(X)
-            d = np.sort(np.abs(w - sigma))
-            r = d[min(nev_shift, len(d)) - 1]
             shifts += 1
-            if sigma.real + r >= b:
+            d = np.sort(np.abs(w - sigma))
+            r = d[min(nev, len(d)) - 1]
+            inside = np.abs(w - sigma) <= r
+            ims = w.imag[inside]
+            lo_im = ims.min() if lo_im is None else min(lo_im, ims.min())
+            hi_im = ims.max() if hi_im is None else max(hi_im, ims.max())
+            height = 1.5 * (hi_im - lo_im) + 1e-12 * abs(sigma)
+            if r < 0.6 * height and nev < n2:
+                nev = min(2 * nev, n2)  # the disk is too small for the band: redo
+                continue
+            half_width = np.sqrt(max(r * r - 0.25 * height * height, 0.0))
+            if sigma.real + half_width >= b or nev >= n2:
                 break
-            band = (w.real >= sigma.real) & (w.real <= sigma.real + r)
-            im = float(np.mean(w.imag[band])) if np.any(band) else sigma.imag
-            sigma = complex(sigma.real + 0.9 * r, im)
+            sigma = complex(sigma.real + 1.8 * half_width, 0.5 * (lo_im + hi_im))
         yield np.concatenate(ws), np.hstack(Xs), shifts
         nev_shift *= 2
 
@@ -235,7 +264,7 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
         PETSc options prefix (command line wins), e.g. ``-gs_modes_pep_type qarnoldi``.
     solver_parameters : dict, optional
         Options without the prefix. Besides PETSc/SLEPc options:
-        ``window_nev`` (pairs per shift, default 24), ``window_count``
+        ``window_nev`` (pairs per shift, default 40), ``window_count``
         (``auto`` | ``inertia`` | ``contour`` | ``none``).
     on_inaccurate : {"raise", "flag"}
         What to do with a pair whose backward error misses the tolerance.
@@ -290,12 +319,18 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
     if method == "pep" and window is None and nev is None:
         raise InputError("method='pep' needs nev and target, or a window")
     count = None
-    if window is not None:
-        how = str(manager.value("window_count", "auto"))
-        count = _window_count(problem, a, b, how)
-        if count is not None and count["count"] == 0:
-            raise InputError(f"the window [{a * fu:.6g}, {b * fu:.6g}] rad/s holds no mode "
-                             f"(independent {count['method']} count); widen it")
+    how = str(manager.value("window_count", "auto"))
+
+    def check_window(ms, known):
+        count = _window_count(problem, a, b, how, known)
+        if len(ms) == 0 and (count is None or count["count"] == 0):
+            raise InputError(f"the window [{a * fu:.6g}, {b * fu:.6g}] rad/s holds no mode"
+                             f"{'' if count is None else ' (independent ' + count['method']}"
+                             f"{'' if count is None else ' count)'}; widen it")
+        if count is not None:
+            count["found"] = len(ms)
+        ms.count = count
+        return count is None or count["count"] == len(ms)
 
     def in_window(w):
         return np.flatnonzero((w.real >= a) & (w.real <= b))
@@ -311,26 +346,33 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
             select = (lambda w: np.argsort(np.abs(w - t), kind="stable")[:nev])
         ms = finalize(problem, omega, X, method="dense", tol=tol, vectors=vectors,
                       options={}, on_inaccurate=on_inaccurate, count=count, select=select)
+        if window is not None and not check_window(ms, to_half(omega, None)[0]):
+            raise AccuracyError(f"window: the dense path found {len(ms)} modes but the "
+                                f"{ms.count['method']} count is {ms.count['count']}")
     else:
         solver = PEPSolver(problem, options_prefix=manager.prefix,
                            solver_parameters=manager.parameters)
         try:
             if window is not None:
-                nev_shift = int(manager.value("window_nev", 24))
+                nev_shift = int(manager.value("window_nev", 40))
                 for omega, X, shifts in _pep_window(solver, problem, a, b, tol, nev_shift):
+                    omega, X = merge_duplicates(problem, omega, X, tol)
                     ms = finalize(problem, omega, X, method=f"pep:{solver.pep_type}", tol=tol,
                                   vectors=vectors, options=solver.last_options,
-                                  on_inaccurate=on_inaccurate, count=count, select=in_window)
-                    if count is None or len(ms) == count["count"]:
+                                  on_inaccurate=on_inaccurate, select=in_window)
+                    if check_window(ms, omega):
                         break
                     log.info("window: %d modes found, count %d; more pairs per shift",
-                             len(ms), count["count"])
+                             len(ms), ms.count["count"])
                 else:
+                    c = ms.count["count"]
+                    said = "could not be resolved" if c < 0 else f"is {c}"
                     raise AccuracyError(
                         f"window [{a * fu:.6g}, {b * fu:.6g}] rad/s: found {len(ms)} modes "
-                        f"but the {count['method']} count is {count['count']}; raise "
-                        f"window_nev (now {nev_shift}) or use method='dense'")
-                ms.count = dict(count or {}, found=len(ms), shifts=shifts)
+                        f"but the {ms.count['method']} count {said}; raise window_nev "
+                        f"(now {nev_shift}), move the window ends, or use method='dense'")
+                if ms.count is not None:
+                    ms.count["shifts"] = shifts
             else:
                 t = complex(target) / fu
                 t = -np.conj(t) if t.real < 0 else t
