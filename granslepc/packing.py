@@ -161,20 +161,20 @@ class Packing:
         return float((4.0 / 3.0 * np.pi * self.radii**3).sum() / np.prod(extent))
 
     def summary(self) -> str:
-        """A few lines describing the packing (grains, walls, box, packing fraction)."""
+        """A few lines describing the packing (grains, walls, box, packing fraction, metadata)."""
         b = self.box * 1e3
-        per = "".join(a for a, p in zip("xyz", self.periodic, strict=False) if p) or "none"
+        per = "".join(a for a, p in zip("xyz", self.periodic, strict=True) if p) or "none"
         r = self.radii * 1e3
-        lines = [
-            f"grains:           {self.n_grains} ({self.n_mobile} mobile, {self.n_fixed} wall)",
-            f"box:              {b[0]:.4g} x {b[1]:.4g} x {b[2]:.4g} mm, periodic: {per}",
-            f"radii:            {r.min():.4g} .. {r.max():.4g} mm",
-            f"packing fraction: {self.packing_fraction:.4f}",
-            f"gravity:          {tuple(float(g) for g in self.gravity)} m/s^2",
+        rows = [
+            ("grains", f"{self.n_grains} ({self.n_mobile} mobile, {self.n_fixed} wall)"),
+            ("box", f"{b[0]:.4g} x {b[1]:.4g} x {b[2]:.4g} mm, periodic: {per}"),
+            ("radii", f"{r.min():.4g} .. {r.max():.4g} mm"),
+            ("packing fraction", f"{self.packing_fraction:.4f}"),
+            ("gravity", f"{tuple(float(g) for g in self.gravity)} m/s^2"),
+            *self.metadata.items(),
         ]
-        for k, v in self.metadata.items():
-            lines.append(f"{k + ':':<18}{v}")
-        return "\n".join(lines)
+        width = max(len(k) for k, _ in rows) + 2
+        return "\n".join(f"{k + ':':<{width}}{v}" for k, v in rows)
 
     def replace(self, **changes) -> Packing:
         """A copy with some fields replaced (validated again)."""
