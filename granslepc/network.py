@@ -167,12 +167,10 @@ class ContactNetwork:
                 near = np.flatnonzero(((moved > -cutoff) & (moved < box + cutoff)).all(axis=1))
                 if near.size == 0:
                     continue
-                hits = tree.query_ball_point(moved[near], cutoff, return_sorted=False)
-                lens = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
-                if lens.sum() == 0:
-                    continue
-                p = np.fromiter((j for h in hits for j in h), dtype=np.int64, count=lens.sum())
-                q = np.repeat(near, lens)
+                hits = tree.sparse_distance_matrix(cKDTree(moved[near]), cutoff,
+                                                   output_type="ndarray")
+                p = hits["i"].astype(np.int64)
+                q = near[hits["j"]]
                 keep = p < q  # (p, q, s) and (q, p, -s) are the same contact
                 p, q = p[keep], q[keep]
             pi.append(p)

@@ -134,3 +134,35 @@ def test_two_contacts_between_one_pair_are_summed():
     expected[0, 0] = expected[3, 3] = 2.0  # two springs of k_n = 1 stiffness unit each
     expected[0, 3] = expected[3, 0] = -2.0
     np.testing.assert_allclose(K, expected, rtol=0, atol=8 * EPS)
+
+
+@pytest.mark.mpi
+def test_parallel_export_equals_serial_matrices(comm):
+    """PETSc binary export from all ranks reads back, on one rank, as the serial matrices."""
+    import shutil
+    import tempfile
+
+    import scipy.io
+
+    from granslepc._petsc import PETSc
+    packing = synthetic_packing(200, seed=9).packing
+    damping = Damping("contact", 1e-4)
+    par = LinearModel.from_packing(packing, friction="stick", damping=damping,
+                                   comm=PETSc.COMM_WORLD)
+    # one directory for all ranks (pytest's tmp_path is per process)
+    directory = comm.bcast(tempfile.mkdtemp() if comm.rank == 0 else None, root=0)
+    par.export(directory, format="petsc")
+    par.export(directory, format="matrix-market")
+    if comm.rank == 0:
+        ser = LinearModel.from_packing(packing, friction="stick", damping=damping,
+                                       comm=PETSc.COMM_SELF)
+        for name, A in zip(("M", "B", "K"), ser.to_scipy(), strict=True):
+            viewer = PETSc.Viewer().createBinary(f"{directory}/{name}.dat", "r",
+                                                 comm=PETSc.COMM_SELF)
+            back = PETSc.Mat().load(viewer)
+            assert abs(gather_csr(back).real - A).max() <= 4 * EPS * abs(A).max()
+            mm = scipy.io.mmread(f"{directory}/{name}.mtx").tocsr()
+            assert abs(mm - A).max() <= 4 * EPS * abs(A).max()
+    comm.Barrier()
+    if comm.rank == 0:
+        shutil.rmtree(directory)
