@@ -211,6 +211,24 @@ def test_with_xi_shares_k_and_c(stick_model):
     assert prop.K is stick_model.K and prop.C is prop.K
     with pytest.raises(InputError):
         stick_model.with_xi(-1.0)
+    # and back: the contact C assembled alone equals the original one
+    back = prop.with_damping(Damping("contact", 1e-4))
+    assert back.K is stick_model.K and back.C is not back.K
+    _, Bb, _ = back.to_scipy()
+    assert abs(Bb - B1).max() == 0.0
+    np.testing.assert_array_equal(back.vector_to_numpy(back.wall_force(1e4)),
+                                  stick_model.vector_to_numpy(stick_model.wall_force(1e4)))
+
+
+def test_proportional_wall_force(small):
+    """B = xi K, so f_w(omega) = -(1 - i omega xi) K_mw 1_wz."""
+    model = LinearModel.from_packing(small, friction="slip",
+                                     damping=Damping("proportional", 2e-4), comm=SELF)
+    kw = model.vector_to_numpy(model.wall_stiffness)
+    omega = 4e4
+    got = model.vector_to_numpy(model.wall_force(omega))
+    expected = -(1 - 1j * omega * 2e-4) * kw
+    np.testing.assert_allclose(got, expected, rtol=8 * EPS, atol=0)
 
 
 def test_wall_force_against_full_blocks(small):

@@ -160,3 +160,12 @@ def test_unknown_friction():
     assert normalize_friction("stick") == "stick"
     with pytest.raises(InputError, match="unknown friction 'rough'"):
         ContactNetwork.from_packing(grain_on_wall().packing).remove_rattlers("rough")
+
+
+def test_removal_is_never_silent(caplog):
+    case = rattler_packing()
+    net = ContactNetwork.from_packing(case.packing)
+    with caplog.at_level("WARNING", logger="granslepc.network"):
+        _, removed = net.remove_rattlers("stick")
+    assert f"removed {removed.size} rattler grains" in caplog.text
+    assert str(case.expected["bridge"]) in caplog.text
