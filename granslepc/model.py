@@ -130,6 +130,19 @@ class LinearModel:
         The network the model was built from (after rattler removal).
     M, K, C, B : PETSc.Mat
         Mass, stiffness, damping per unit reduced xi, damping (B = xi_reduced C).
+
+    Notes
+    -----
+    K is the exact Jacobian of the DEM's contact forces and torques
+    (``granslepc.dem.Simulation``) about the static state with unloaded
+    tangential springs: K = -d(F, T/L0)/d(u, L0 theta), checked by finite
+    differences in the tests; with ``prestress=True`` it includes the geometric
+    term of the normal forces (relative size ~ delta / R), without it K is the
+    PHYSICS.md section 2 block with lever arms R - delta/2.
+
+    Treat the matrices as read-only: models made by :meth:`with_xi` and
+    :meth:`with_damping` share them, and on one rank K and C use the numpy
+    arrays they were assembled in. Copy before modifying (``K.copy()``).
     """
 
     def __init__(self, *, comm, network, layout, friction, damping, prestress, rattlers,
