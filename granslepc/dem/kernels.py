@@ -20,7 +20,13 @@ Contact law of a pair (i, j), all SI (PHYSICS.md section 2):
 - torques: tau_i = -l_i n x F_j, tau_j = -l_j n x F_j (F_j the force on j).
 
 Energies: elastic (8/15) E* sqrt(R*) delta^{5/2} + |F_t|^2 / (2 k_t) per
-contact; dashpot power c_n v_n^2 + c_t |v_t|^2.
+contact; dashpot power c_n v_n^2 + c_t |v_t|^2. The incremental spring with
+k_t varying as sqrt(delta) is not exactly conservative: with small vibrations
+about a loaded state (the linear regime) the energy error is higher order in
+dt, but a contact that opens with a loaded stick spring releases its stored
+|F_t|^2/(2 k_t) unaccounted. The stored force is not rescaled on unloading
+(as LAMMPS's mindlin_rescale does): that ratchet would dissipate energy in
+the small-amplitude vibrations that the linear model describes without loss.
 """
 
 from __future__ import annotations
@@ -38,19 +44,26 @@ ELASTIC, POWER, SLIP, NCONTACT = 0, 1, 2, 3
 
 @nb.njit(cache=True, fastmath=False)
 def contact_forces(x, du, dth, v, w, radii, pi, pj, ps, box, ft, fn_out, delta_out,
-                   estar, gstar, mu, damp_mode, cn0, ct0, F, T, stats):
+                   estar, gstar, mu, damp_mode, cn0, ct0, F, T, Fd, Td, stats):
     """Forces and torques of all pairs after the increments (du, dth); updates ``ft``.
 
     Parameters are arrays of shape (n, 3) (x, du, dth, v, w, F, T) or per pair
     (pi, pj, ps (n_pairs, 3), ft (n_pairs, 3), fn_out, delta_out). ``F`` and ``T``
-    are overwritten with the contact forces and torques; ``stats`` (4,) receives
+    are overwritten with the contact forces and torques, ``Fd`` and ``Td`` with
+    their dashpot parts (when there are dashpots); ``stats`` (4,) receives
     elastic energy [J], dashpot power [W], slip dissipation [J] and contact count.
     """
     n = x.shape[0]
+    damped = cn0 != 0.0 or ct0 != 0.0
     for i in range(n):
         for a in range(3):
             F[i, a] = 0.0
             T[i, a] = 0.0
+    if damped:
+        for i in range(n):
+            for a in range(3):
+                Fd[i, a] = 0.0
+                Td[i, a] = 0.0
     elastic = 0.0
     power = 0.0
     slip = 0.0
@@ -140,7 +153,11 @@ def contact_forces(x, du, dth, v, w, radii, pi, pj, ps, box, ft, fn_out, delta_o
         t0 -= kt * u0
         t1 -= kt * u1
         t2 -= kt * u2
-        if mu < math.inf:
+        if mu == 0.0:
+            t0 = 0.0
+            t1 = 0.0
+            t2 = 0.0
+        elif mu < math.inf:
             tm2 = t0 * t0 + t1 * t1 + t2 * t2
             cap = mu * fn
             if tm2 > cap * cap:
@@ -184,6 +201,24 @@ def contact_forces(x, du, dth, v, w, radii, pi, pj, ps, box, ft, fn_out, delta_o
             g1 = -ct * v1
             g2 = -ct * v2
             power += cn * vn * vn + ct * (v0 * v0 + v1 * v1 + v2 * v2)
+            p0 = fdn * n0 + g0
+            p1 = fdn * n1 + g1
+            p2 = fdn * n2 + g2
+            Fd[j, 0] += p0
+            Fd[j, 1] += p1
+            Fd[j, 2] += p2
+            Fd[i, 0] -= p0
+            Fd[i, 1] -= p1
+            Fd[i, 2] -= p2
+            m0 = n1 * g2 - n2 * g1
+            m1 = n2 * g0 - n0 * g2
+            m2 = n0 * g1 - n1 * g0
+            Td[i, 0] -= li * m0
+            Td[i, 1] -= li * m1
+            Td[i, 2] -= li * m2
+            Td[j, 0] -= lj * m0
+            Td[j, 1] -= lj * m1
+            Td[j, 2] -= lj * m2
         # total tangential force on j, then the force on j
         h0 = t0 + g0
         h1 = t1 + g1
@@ -217,13 +252,17 @@ def contact_forces(x, du, dth, v, w, radii, pi, pj, ps, box, ft, fn_out, delta_o
 @nb.njit(cache=True)
 def advance(nsteps, dt, x, v, w, F, T, x_build, half_skin, inv_m, inv_I, mobile, masses,
             gravity, wall_du, radii, pi, pj, ps, box, ft, fn_out, delta_out, estar, gstar, mu,
-            damp_mode, cn0, ct0, du, dth, stats, energy):
+            damp_mode, cn0, ct0, du, dth, Fd, Td, stats, energy):
     """Velocity-Verlet steps; stops early when a grain moved more than the half skin.
 
     ``F``/``T`` hold the total forces/torques of the current state on entry and
     on exit. Fixed grains move by ``wall_du`` per step (velocity wall_du / dt)
-    and do not rotate. ``energy[0]`` accumulates dissipated energy (dashpots,
-    with the half-step velocities, and Coulomb slip). Returns the number of
+    and do not rotate. The dashpots act on the half-step velocities.
+    ``energy[0]`` accumulates the dissipated energy: Coulomb slip, and the work
+    of the dashpot forces of step k over the displacement they drive,
+    x_{k+1/2} -> x_{k+3/2}, i.e. -dt sum_i (Fd_i . v_i + Td_i . w_i) with the
+    full-step velocities (second order in dt). ``energy[1]`` accumulates the
+    work done on the grains by the moving fixed grains. Returns the number of
     steps done.
     """
     n = x.shape[0]
@@ -247,14 +286,22 @@ def advance(nsteps, dt, x, v, w, F, T, x_build, half_skin, inv_m, inv_I, mobile,
                     w[i, a] = 0.0
                     x[i, a] += du[i, a]
         contact_forces(x, du, dth, v, w, radii, pi, pj, ps, box, ft, fn_out, delta_out,
-                       estar, gstar, mu, damp_mode, cn0, ct0, F, T, stats)
-        energy[0] += stats[POWER] * dt + stats[SLIP]
+                       estar, gstar, mu, damp_mode, cn0, ct0, F, T, Fd, Td, stats)
+        energy[0] += stats[SLIP]
+        damped = cn0 != 0.0 or ct0 != 0.0
         for i in range(n):
             if mobile[i]:
                 for a in range(3):
                     F[i, a] += masses[i] * gravity[a]
                     v[i, a] += hdt * F[i, a] * inv_m[i]
                     w[i, a] += hdt * T[i, a] * inv_I[i]
+                if damped:
+                    for a in range(3):
+                        energy[0] -= dt * (Fd[i, a] * v[i, a] + Td[i, a] * w[i, a])
+            else:
+                # work of the walls on the grains: minus the work of the grains on the walls
+                for a in range(3):
+                    energy[1] -= F[i, a] * du[i, a]
         done += 1
         far = False
         for i in range(n):
@@ -353,7 +400,7 @@ def fire(nmax, x, v, F, x_build, half_skin, inv_m, k_floor, max_move, mobile, ma
                     du[i, a] = dt * v[i, a]
                     x[i, a] += du[i, a]
         contact_forces(x, du, dth, zero, zero, radii, pi, pj, ps, box, ft, fn_out, delta_out,
-                       estar, 0.0, 0.0, 0, 0.0, 0.0, F, zero, stats)
+                       estar, 0.0, 0.0, 0, 0.0, 0.0, F, zero, zero, zero, stats)
         _scaled_inverse_masses(radii, pi, pj, delta_out, estar, k_floor, inv_m)
         worst = 0.0
         for i in range(n):

@@ -210,7 +210,9 @@ class Simulation:
         self._dth = np.zeros((n, 3))
         self._wall_du = np.zeros((n, 3))
         self._stats = np.zeros(4)
-        self._energy = np.zeros(1)
+        self._energy = np.zeros(2)
+        self._Fd = np.zeros((n, 3))
+        self._Td = np.zeros((n, 3))
         self._pairs = (np.empty(0, np.int64), np.empty(0, np.int64), np.empty((0, 3), np.int64))
         self._ft = np.zeros((0, 3))
         self._damp_mode, self._cn, self._ct = 0, 0.0, 0.0
@@ -277,7 +279,7 @@ class Simulation:
         kernels.contact_forces(self._x, du, dth, self._v, self._w, self.radii, pi, pj, ps,
                                self.box, self._ft, self._fn, self._delta, self._estar,
                                self._gstar, self.mu, self._damp_mode, self._cn, self._ct, self._F, self._T,
-                               self._stats)
+                               self._Fd, self._Td, self._stats)
         self._F[self._mobile] += self.masses[self._mobile, None] * self.gravity
 
     # -- state ----------------------------------------------------------------
@@ -421,7 +423,7 @@ class Simulation:
             0.5 * self.skin, self._inv_m, self._inv_I, self._mobile, self.masses, self.gravity,
             self._wall_du, self.radii, pi, pj, ps, self.box, self._ft, self._fn, self._delta,
             self._estar, self._gstar, self.mu, self._damp_mode, self._cn, self._ct, self._du,
-            self._dth, self._stats, self._energy)
+            self._dth, self._Fd, self._Td, self._stats, self._energy)
         self.n_steps += done
         return done
 
@@ -444,6 +446,7 @@ class Simulation:
         if self._far():
             self._rebuild()
         self._evaluate(du, dth)
+        self._energy[0] += self._stats[kernels.SLIP]
 
     # -- forces and energies --------------------------------------------------
     def forces(self) -> np.ndarray:
@@ -481,6 +484,11 @@ class Simulation:
     def dissipated_energy(self) -> float:
         """Energy dissipated by dashpots and Coulomb slip since the start, J."""
         return float(self._energy[0])
+
+    @property
+    def wall_work(self) -> float:
+        """Work done on the grains by the moving fixed grains since the start, J."""
+        return float(self._energy[1])
 
     def total_energy(self) -> float:
         """Kinetic + elastic + gravitational energy, J (dissipation not included)."""

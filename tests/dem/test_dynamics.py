@@ -1,0 +1,130 @@
+"""Dynamics of small clusters: energy conservation, moving walls, damping models, copies."""
+
+import math
+
+import numpy as np
+import pytest
+
+from granslepc import Grains, InputError
+from granslepc.dem import DemDamping, Simulation
+from granslepc.dem import protocol
+
+G = Grains()
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """20 grains jammed at 1 MPa in a fully periodic box (frictionless compression)."""
+    rng = np.random.default_rng([7, 0])
+    packing, pressure = protocol._jam(G.radius * np.ones(20), rng, G, 1e6,
+                                      protocol.ProtocolSettings(), lambda *a: None)
+    assert abs(pressure / 1e6 - 1) < 0.05
+    return packing
+
+
+def _vibrate(sim, rng, fraction):
+    """Random velocities and spins with kinetic energy ``fraction`` of the elastic energy."""
+    n = sim.n_grains
+    v = rng.normal(size=(n, 3))
+    v -= v.mean(axis=0)
+    w = rng.normal(size=(n, 3)) / G.radius
+    ke = 0.5 * (sim.masses[:, None] * v**2).sum() + 0.5 * (sim.inertia[:, None] * w**2).sum()
+    scale = math.sqrt(fraction * sim.elastic_energy() / ke)
+    sim.velocities[:] = scale * v
+    sim.angular_velocities[:] = scale * w
+    sim.displace(np.zeros((n, 3)), np.zeros((n, 3)))
+
+
+@pytest.mark.parametrize("mu", [0.0, math.inf])
+def test_energy_drift_undamped_jammed_cluster(cluster, mu):
+    """Total energy drift below 1e-6 relative over 1e4 steps, no damping, no gravity.
+
+    Vibrations of kinetic energy 1e-4 of the elastic energy (the linear regime).
+    Frictionless, the error is the O(dt^2) one of velocity Verlet (~1e-8 here);
+    with stick springs the incremental Mindlin law, whose k_t follows sqrt(delta),
+    adds a non-conservative part that grows like the cube of the amplitude
+    (1.4e-7 here, 3e-6 at ten times the energy).
+    """
+    sim = Simulation(cluster, mu=mu, gravity=np.zeros(3))
+    sim.dt = sim.dt / 4
+    n_contacts = len(sim.contacts())
+    _vibrate(sim, np.random.default_rng(1), 1e-4)
+    e0 = sim.total_energy()
+    energies = []
+    sim.run(steps=10_000, callback=lambda s: energies.append(s.total_energy()),
+            callback_every=10)
+    assert len(energies) == 1000
+    assert len(sim.contacts()) == n_contacts, "small vibrations keep the contact network"
+    drift = np.abs(np.array(energies) - e0).max() / e0
+    assert drift < 1e-6
+    # and it did vibrate: the kinetic energy is not negligible
+    assert sim.kinetic_energy() > 1e-6 * e0
+
+
+def test_contact_damping_uses_mean_stiffness(cluster):
+    sim = Simulation(cluster, mu=math.inf, gravity=np.zeros(3),
+                     damping=DemDamping.contact(1e-7))
+    c = sim.contacts()
+    a = np.sqrt(G.radius / 2 * c.overlap)
+    kn, kt = sim.contact_stiffness_means
+    assert abs(kn / np.mean(2 * G.effective_young * a) - 1) < 1e-12
+    assert abs(kt / np.mean(8 * G.effective_shear * a) - 1) < 1e-12
+    given = Simulation(cluster, gravity=np.zeros(3), damping=DemDamping.contact(1e-7, 2e5, 1e5))
+    assert given.contact_stiffness_means == (2e5, 1e5)
+    _vibrate(sim, np.random.default_rng(2), 1e-3)
+    k0 = sim.kinetic_energy()
+    sim.run(steps=2000)
+    assert sim.kinetic_energy() < k0 and sim.dissipated_energy > 0
+
+
+def test_copy_is_independent_and_symmetric_differences(cluster):
+    """Two copies displaced by +h u and -h u give a central difference of the forces."""
+    sim = Simulation(cluster, mu=math.inf, gravity=np.zeros(3))
+    rng = np.random.default_rng(3)
+    n = sim.n_grains
+    u = rng.normal(size=(n, 3))
+    th = rng.normal(size=(n, 3)) / G.radius
+    h = 1e-3 * sim.contacts().overlap.min()
+    plus, minus = sim.copy(), sim.copy()
+    plus.displace(h * u, h * th)
+    minus.displace(-h * u, -h * th)
+    np.testing.assert_array_equal(sim.positions, cluster.positions)
+    assert not np.array_equal(plus.positions, minus.positions)
+    d1 = (plus.forces() - minus.forces()) / (2 * h)
+    plus2, minus2 = sim.copy(), sim.copy()
+    plus2.displace(2 * h * u, 2 * h * th)
+    minus2.displace(-2 * h * u, -2 * h * th)
+    d2 = (plus2.forces() - minus2.forces()) / (4 * h)
+    # a smooth response: the central differences agree to O(h^2)
+    assert np.abs(d1 - d2).max() < 1e-4 * np.abs(d1).max()
+
+
+def test_moving_wall_is_followed_and_pushes():
+    """A grain resting on a fixed grain; the wall moves up, the grain is lifted with it."""
+    from granslepc import Packing
+    R = G.radius
+    m = G.mass()
+    delta = (m * 9.8 / (4 / 3 * G.effective_young * math.sqrt(R / 2))) ** (2 / 3)
+    p = Packing(positions=[[3e-3, 3e-3, 1e-3], [3e-3, 3e-3, 3e-3 - delta]], radii=[R, R],
+                fixed=[True, False], box=[6e-3, 6e-3, 1e-2], periodic=np.array([True, True, False]))
+    sim = Simulation(p, mu=math.inf, damping=DemDamping.proportional(1e-6))
+    # static equilibrium at the Hertz overlap carrying the weight
+    assert sim.max_unbalanced_ratio() < 1e-9
+    np.testing.assert_allclose(sim.wall_force(), [0, 0, -m * 9.8], rtol=1e-9, atol=1e-15)
+    amplitude = 1e-2 * delta
+    period = 200 * sim.dt
+    sim.move_fixed(lambda t: np.array([0.0, 0.0, amplitude * math.sin(2 * math.pi * t / period)]))
+    sim.run(steps=50)
+    np.testing.assert_allclose(sim.positions[0, 2] - 1e-3,
+                               amplitude * math.sin(2 * math.pi * sim.time / period),
+                               rtol=0, atol=1e-12 * amplitude + 1e-18)
+    assert sim.positions[1, 2] > 3e-3 - delta
+    assert sim.wall_work != 0.0
+    sim.move_fixed(None)
+    z = sim.positions[0, 2]
+    sim.run(steps=10)
+    assert sim.positions[0, 2] == z
+    with pytest.raises(InputError):
+        sim.move_fixed(3.0)
+    with pytest.raises(InputError):
+        sim.run(steps=1, until=1.0)
