@@ -34,7 +34,6 @@ from __future__ import annotations
 import math
 
 import numba as nb
-import numpy as np
 
 __all__ = ["contact_forces", "advance", "fire"]
 

@@ -47,6 +47,7 @@ __all__ = ["generate_packing", "ProtocolSettings"]
 log = logging.getLogger(__name__)
 
 _PHI_J = 0.64  # random close packing, used to size the box
+_PAPER_GRAINS = Grains()  # frozen: a safe default argument
 
 
 @dataclass(frozen=True)
@@ -116,7 +117,7 @@ def _number(name, value, *, allow_inf=False, allow_zero=True):
     return float(value)
 
 
-def generate_packing(n_grains: int, seed: int, grains: Grains = Grains(), *,
+def generate_packing(n_grains: int, seed: int, grains: Grains = _PAPER_GRAINS, *,
                      polydispersity: float = 0.0, target_pressure: float = 5.0e3,
                      mu: float = 0.5, progress=None,
                      settings: ProtocolSettings = ProtocolSettings()) -> Packing:
@@ -335,7 +336,7 @@ def _jam(radii, rng, grains, pt, settings, report):
     k_floor = _hertz_stiffness(grains, radii, 0.1 * fscale)
     strain_max = 0.01
     phi0 = settings.initial_packing_fraction
-    for it in range(settings.max_compression_steps):
+    for _ in range(settings.max_compression_steps):
         _relax(sim, settings.compression_force_tolerance, fscale_inv, settings, k_floor,
                "compress")
         pressure = sim.pressure()

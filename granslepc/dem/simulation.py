@@ -278,8 +278,8 @@ class Simulation:
         pi, pj, ps = self._pairs
         kernels.contact_forces(self._x, du, dth, self._v, self._w, self.radii, pi, pj, ps,
                                self.box, self._ft, self._fn, self._delta, self._estar,
-                               self._gstar, self.mu, self._damp_mode, self._cn, self._ct, self._F, self._T,
-                               self._Fd, self._Td, self._stats)
+                               self._gstar, self.mu, self._damp_mode, self._cn, self._ct,
+                               self._F, self._T, self._Fd, self._Td, self._stats)
         self._F[self._mobile] += self.masses[self._mobile, None] * self.gravity
 
     # -- state ----------------------------------------------------------------
@@ -349,7 +349,8 @@ class Simulation:
         omega = math.sqrt(7.0 * float(np.max(ksum / self.masses)))
         gamma = 7.0 * float(np.max(csum / self.masses))
         zeta = gamma / (2.0 * omega)
-        return self.dt_safety * 2.0 / omega * (math.sqrt(1.0 + zeta * zeta) - zeta)
+        # sqrt(1 + zeta^2) - zeta, without the cancellation at large zeta
+        return self.dt_safety * 2.0 / omega / (math.sqrt(1.0 + zeta * zeta) + zeta)
 
     def move_fixed(self, displacement) -> None:
         """Prescribe the motion of the fixed grains.
@@ -510,7 +511,7 @@ class Simulation:
         return np.bincount(c.i, minlength=n) + np.bincount(c.j, minlength=n)
 
     def max_unbalanced_ratio(self) -> float:
-        """max over mobile grains of |F_i| / (m_i |g|): the static-equilibrium figure."""
+        """Max over mobile grains of |F_i| / (m_i |g|): the static-equilibrium figure."""
         g = float(np.linalg.norm(self.gravity))
         if g == 0:
             raise InputError("max_unbalanced_ratio needs gravity (it is relative to the weight)")

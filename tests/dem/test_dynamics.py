@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from granslepc import Grains, InputError
-from granslepc.dem import DemDamping, Simulation
-from granslepc.dem import protocol
+from granslepc.dem import DemDamping, Simulation, protocol
 
 G = Grains()
 
@@ -128,3 +127,67 @@ def test_moving_wall_is_followed_and_pushes():
         sim.move_fixed(3.0)
     with pytest.raises(InputError):
         sim.run(steps=1, until=1.0)
+
+
+def _resting_grain(**kw):
+    from granslepc import Packing
+    R = G.radius
+    m = G.mass()
+    delta = (m * 9.8 / (4 / 3 * G.effective_young * math.sqrt(R / 2))) ** (2 / 3)
+    p = Packing(positions=[[3e-3, 3e-3, 1e-3], [3e-3, 3e-3, 3e-3 - delta]], radii=[R, R],
+                fixed=[True, False], box=[6e-3, 6e-3, 1e-2], periodic=np.array([True, True, False]))
+    return Simulation(p, mu=math.inf, **kw)
+
+
+def test_time_step_follows_the_damped_stability_bound(caplog):
+    """dt(xi) = dt(0) (sqrt(1 + zeta^2) - zeta), zeta = xi omega / 2 (PHYSICS.md section 8)."""
+    undamped = _resting_grain()
+    omega = 2 * undamped.dt_safety / undamped.dt
+    xi = 0.8e-3
+    damped = _resting_grain(damping=DemDamping.proportional(xi))
+    zeta = xi * omega / 2
+    assert zeta > 10  # the dashpots, not the springs, limit the step
+    expected = undamped.dt / (math.sqrt(1 + zeta**2) + zeta)  # = sqrt(1 + zeta^2) - zeta
+    assert abs(damped.dt / expected - 1) < 1e-12
+    # stable at that step: a kicked grain comes back to rest without blowing up
+    damped.velocities[1] = [1e-7, -2e-7, 1e-7]
+    damped.displace(np.zeros((2, 3)), np.zeros((2, 3)))
+    e0 = damped.total_energy()
+    damped.run(steps=5000)
+    assert damped.total_energy() <= e0
+    assert np.abs(damped.velocities[1]).max() < 2e-7
+    with caplog.at_level("WARNING", logger="granslepc.dem.simulation"):
+        _resting_grain(damping=DemDamping.proportional(xi), dt=10 * expected)
+    assert "stability bound" in caplog.text
+
+
+def test_history_survives_rebuilds_and_periodic_wrap():
+    """A loaded tangential spring carried rigidly across the box keeps its force."""
+    from granslepc import Packing
+    R = G.radius
+    L = 6e-3
+    n = np.array([0.0, 0.6, 0.8])
+    c = np.array([3e-3, 3e-3, 3e-3])
+    r = 2 * R - 1e-6
+    p = Packing(positions=[c - r / 2 * n, c + r / 2 * n], radii=[R, R], fixed=[False, False],
+                box=[L, L, L], periodic=np.array([True, True, True]), gravity=[0, 0, 0])
+    sim = Simulation(p, mu=math.inf)
+    du = np.zeros((2, 3))
+    du[1] = 5e-8 * np.cross(n, [1.0, 0.0, 0.0])
+    sim.displace(du, np.zeros((2, 3)))
+    f0 = sim.forces().copy()
+    ft0 = sim.contacts().tangential_force[0].copy()
+    assert np.linalg.norm(ft0) > 0
+    step = np.tile([0.35 * R, 0.1 * R, 0.0], (2, 1))  # beyond the half skin every time
+    for _ in range(30):  # 10.5 R along x: across the periodic boundary, many rebuilds
+        sim.displace(step, np.zeros((2, 3)))
+    assert sim.positions[0, 0] > L
+    assert len(sim.contacts()) == 1
+    eps = np.finfo(float).eps
+    tol = 1e3 * eps * np.linalg.norm(f0)
+    assert np.linalg.norm(sim.contacts().tangential_force[0] - ft0) < tol
+    # the overlap is recomputed from positions rounded to |x| eps at each of 30 moves
+    tol_n = 1.5 * 30 * eps * np.abs(sim.positions).max() / 1e-6 * np.abs(f0).max()
+    assert np.abs(sim.forces() - f0).max() < tol_n
+    wrapped = sim.to_packing()
+    assert (wrapped.positions[:, :] >= 0).all() and (wrapped.positions < L).all()
