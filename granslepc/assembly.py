@@ -54,7 +54,8 @@ from .network import WALL_WALL, normalize_friction
 
 __all__ = ["Units", "DofLayout", "dof_layout", "contact_stiffnesses", "contact_blocks",
            "used_contacts", "assemble_rows", "scipy_stiffness", "grain_ranges",
-           "petsc_aij", "petsc_diagonal", "petsc_vec", "gather_csr", "release_memory"]
+           "petsc_aij", "petsc_diagonal", "petsc_vec", "gather_csr", "release_memory",
+           "mark_symmetric"]
 
 #: Contacts processed per vectorized chunk (bounds temporaries to ~40 MB).
 CHUNK = 16384
@@ -504,14 +505,32 @@ def scipy_stiffness(network, friction, layout=None, *, prestress=False) -> sp.cs
 
 # -- PETSc ---------------------------------------------------------------------
 
-def petsc_aij(csr, n_dof, bs, comm):
+def mark_symmetric(A):
+    """Declare a real symmetric PETSc matrix symmetric and Hermitian, for good.
+
+    Without MAT_SYMMETRY_ETERNAL a solver that merely inspects the matrix (SLEPc's
+    Hermitian EPS does) can leave it flagged "not symmetric", and a later
+    ``isSymmetric`` then answers False without looking. Copies do not inherit
+    the flags. Returns A.
+    """
+    from ._petsc import PETSc
+    opt = PETSc.Mat.Option
+    A.setOption(opt.SYMMETRIC, True)
+    A.setOption(opt.HERMITIAN, True)
+    A.setOption(opt.SYMMETRY_ETERNAL, True)
+    return A
+
+
+def petsc_aij(csr, n_dof, bs, comm, symmetric=False):
     """Distributed AIJ matrix from this rank's rows (scipy CSR with global columns).
 
     The local rows must be this rank's contiguous block of ``n_dof`` (block size
     ``bs``). On one rank the matrix uses the CSR arrays in place when they
     already have PETSc's index and scalar types (MatCreateSeqAIJWithArrays; the
     Mat keeps them alive); on several ranks PETSc copies them once
-    (MatCreateMPIAIJWithArrays) and the caller may drop its copy. Collective on comm.
+    (MatCreateMPIAIJWithArrays) and the caller may drop its copy. With
+    ``symmetric`` the matrix is declared symmetric (:func:`mark_symmetric`).
+    Collective on comm.
     """
     from ._petsc import PETSc
     nloc = csr.shape[0]
@@ -524,7 +543,7 @@ def petsc_aij(csr, n_dof, bs, comm):
         A.setAttr("__csr__", None)  # PETSc copied the arrays: let petsc4py drop its reference
     A.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
     A.assemble()
-    return A
+    return mark_symmetric(A) if symmetric else A
 
 
 def release_memory():
@@ -555,7 +574,7 @@ def petsc_diagonal(diag_local, n_dof, bs, comm):
     lo = lo or 0  # exscan gives None on rank 0
     csr = sp.csr_matrix((np.asarray(diag_local, dtype=float),
                          np.arange(lo, lo + nloc), np.arange(nloc + 1)), shape=(nloc, n_dof))
-    return petsc_aij(csr, n_dof, bs, comm)
+    return petsc_aij(csr, n_dof, bs, comm, symmetric=True)
 
 
 def petsc_vec(values_local, n_dof, bs, comm):

@@ -44,6 +44,7 @@ from .assembly import (
     dof_layout,
     gather_csr,
     grain_ranges,
+    mark_symmetric,
     petsc_aij,
     petsc_diagonal,
     petsc_vec,
@@ -279,10 +280,10 @@ class LinearModel:
                 c_wall = petsc_vec(rows.c_wall, n_dof, bs, comm)
             del rows
             if stiff:
-                K = petsc_aij(k_csr, n_dof, bs, comm)
+                K = petsc_aij(k_csr, n_dof, bs, comm, symmetric=True)
             del k_csr
             if damp:
-                C = petsc_aij(c_csr, n_dof, bs, comm)
+                C = petsc_aij(c_csr, n_dof, bs, comm, symmetric=True)
             del c_csr
             if comm.getSize() > 1:
                 release_memory()
@@ -355,7 +356,7 @@ class LinearModel:
         if self._B is None:
             B = self._C.copy()
             B.scale(self.xi_reduced)
-            self._B = B
+            self._B = mark_symmetric(B)
         return self._B
 
     @property

@@ -166,3 +166,22 @@ def test_parallel_export_equals_serial_matrices(comm):
     comm.Barrier()
     if comm.rank == 0:
         shutil.rmtree(directory)
+
+
+def test_model_matrices_stay_declared_symmetric():
+    """SLEPc's Hermitian EPS on K must not leave it flagged non-symmetric (the flags are
+    eternal on the model's matrices, and copies do not inherit them)."""
+    from granslepc._petsc import PETSc, SLEPc
+    model = LinearModel.from_packing(synthetic_packing(200, seed=4).packing, friction="stick",
+                                     damping=Damping("contact", 1e-4), comm=PETSc.COMM_SELF)
+    for A in (model.M, model.K, model.C, model.B):
+        eps = SLEPc.EPS().create(PETSc.COMM_SELF)
+        eps.setOperators(A)
+        eps.setProblemType(SLEPc.EPS.ProblemType.HEP)
+        eps.setDimensions(nev=1)
+        eps.solve()
+        eps.destroy()
+        assert A.isSymmetric(0.0) and A.isSymmetricKnown() == (True, True)
+    copy = model.K.copy()
+    copy.scale(1j)
+    assert copy.isHermitianKnown()[0] is False or copy.isHermitianKnown() == (False, False)
