@@ -78,7 +78,7 @@ def grain_on_wall(grains=DEFAULT_GRAINS, gravity=9.8) -> Case:
     R = grains.radius
     m = float(grains.mass())
     delta = hertz_overlap(m * gravity, R, grains)
-    L = 4.0 * R
+    L = 6.0 * R  # wide enough for the DEM's neighbour list (> 2 (2R + skin))
     pos = [[L / 2, L / 2, R], [L / 2, L / 2, 3 * R - delta]]
     packing = Packing(positions=pos, radii=[R, R], fixed=[True, False], box=[L, L, 6 * R],
                       gravity=[0.0, 0.0, -gravity], grains=grains,

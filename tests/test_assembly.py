@@ -184,4 +184,4 @@ def test_model_matrices_stay_declared_symmetric():
         assert A.isSymmetric(0.0) and A.isSymmetricKnown() == (True, True)
     copy = model.K.copy()
     copy.scale(1j)
-    assert copy.isHermitianKnown()[0] is False or copy.isHermitianKnown() == (False, False)
+    assert copy.isHermitianKnown() == (False, False)  # i K is not Hermitian
