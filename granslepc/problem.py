@@ -250,9 +250,14 @@ class QuadraticEigenproblem:
             if imax > 4 * _EPS * amax:
                 raise InputError(f"{name} must be real symmetric; its largest imaginary part "
                                  f"is {imax:.3g} (largest entry {amax:.3g})")
-            if not A.isSymmetric(64 * _EPS * amax):
-                raise InputError(f"{name} is not symmetric (to 64 eps of its largest entry "
-                                 f"{amax:.3g}); the modes assume real symmetric M, B, K")
+            At = A.transpose(PETSc.Mat())
+            At.axpy(-1.0, A, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+            asym = At.norm(PETSc.NormType.INFINITY)
+            At.destroy()
+            if not asym <= 64 * _EPS * amax * max(1, self.n) ** 0.5:
+                raise InputError(f"{name} is not symmetric: max row sum of |{name} - "
+                                 f"{name}^T| is {asym:.3g} (largest entry {amax:.3g}); the "
+                                 "modes assume real symmetric M, B, K")
         d = self.M.getDiagonal()
         dloc = d.getArray().real
         dmin = comm.allreduce(float(dloc.min(initial=np.inf)), op=_min())

@@ -28,6 +28,9 @@ class ModeSet:
     backward_error : (k,) ndarray
         ``eta_n = ||P(w) x|| / ((|w|^2 ||M||_2 + |w| ||B||_2 + ||K||_2) ||x||)``,
         2-norms, w the eigenvalue in problem units.
+    condition : (k,) ndarray
+        Condition number kappa of each eigenvalue; ``error_bound = kappa eta``
+        bounds its relative error to first order.
     omega_n0 : (k,) ndarray or None
         Undamped frequency (rad/s) each mode continues from, where known
         exactly: proportional damping ``B = xi K`` gives
@@ -47,7 +50,7 @@ class ModeSet:
 
     def __init__(self, omega, vectors, backward_error, *, frequency_unit, omega_n0=None,
                  method="", options=None, flagged=None, zero_modes=0, count=None,
-                 ownership_range=None, comm=None, is_half=True, tol=None):
+                 ownership_range=None, comm=None, is_half=True, tol=None, condition=None):
         omega = np.asarray(omega, dtype=complex)
         order = np.lexsort((omega.imag, omega.real))
         self._omega = omega[order]
@@ -58,6 +61,8 @@ class ModeSet:
         self._eta = np.asarray(backward_error, dtype=float)[order]
         self._eta.setflags(write=False)
         self._omega_n0 = None if omega_n0 is None else np.asarray(omega_n0, dtype=float)[order]
+        self._kappa = (np.full(len(omega), np.nan) if condition is None
+                       else np.asarray(condition, float)[order])
         self._flagged = (np.zeros(len(omega), bool) if flagged is None
                          else np.asarray(flagged, bool)[order])
         self.frequency_unit = float(frequency_unit)
@@ -90,6 +95,16 @@ class ModeSet:
     def backward_error(self) -> np.ndarray:
         """Backward error of each pair (2-norm definition in the class docstring)."""
         return self._eta
+
+    @property
+    def condition(self) -> np.ndarray:
+        """Condition number kappa of each eigenvalue (Tisseur 2000, same norms as eta)."""
+        return self._kappa
+
+    @property
+    def error_bound(self) -> np.ndarray:
+        """First-order bound ``kappa eta`` of the relative error of each omega."""
+        return self._kappa * self._eta
 
     @property
     def omega_n0(self):
@@ -127,6 +142,7 @@ class ModeSet:
             [self._vectors, np.conj(self._vectors[:, off])])
         cat = (lambda a: None if a is None else np.concatenate([a, a[off]]))
         return ModeSet(omega, vec, cat(self._eta), frequency_unit=self.frequency_unit,
+                       condition=cat(self._kappa),
                        omega_n0=cat(self._omega_n0), method=self.method, options=self.options,
                        flagged=cat(self._flagged), zero_modes=self.zero_modes,
                        count=self.count, ownership_range=self.ownership_range,
@@ -137,7 +153,7 @@ class ModeSet:
         mask = np.asarray(mask, bool)
         pick = (lambda a: None if a is None else a[mask])
         return ModeSet(self._omega[mask], None if self._vectors is None else
-                       self._vectors[:, mask], self._eta[mask],
+                       self._vectors[:, mask], self._eta[mask], condition=self._kappa[mask],
                        frequency_unit=self.frequency_unit, omega_n0=pick(self._omega_n0),
                        method=self.method, options=self.options, flagged=self._flagged[mask],
                        zero_modes=self.zero_modes, count=self.count,

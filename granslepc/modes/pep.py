@@ -7,8 +7,8 @@ all set explicitly (SLEPc 3.18 and later read omitted arguments differently):
 - type TOAR on the omega-form ``[-K, iB, M]``, problem type GENERAL; STOAR
   runs on the real symmetric lambda-form ``[K, B, M]`` (``omega = i lambda``,
   problem type HERMITIAN), the only form in which its symmetric Lanczos applies;
-- ST sinvert at the target, KSP preonly + LU (MUMPS in parallel, PETSc's LU
-  serially); JD gets ST precond with the same LU as preconditioner;
+- ST sinvert at the target, KSP preonly + LU by MUMPS (serial and parallel,
+  see DEFAULT_LU); JD gets ST precond with the same LU as preconditioner;
 - scaling PEP_SCALE_SCALAR with ``alpha = sqrt(||K||_2 / ||M||_2)`` (Fan,
   Lin, Van Dooren), relative convergence test, refinement NONE (granslepc
   refines itself, see :mod:`granslepc.modes.refine`; slepc4py 3.18's
@@ -39,6 +39,12 @@ __all__ = ["PEPSolver", "PEP_TYPES"]
 log = logging.getLogger(__name__)
 
 PEP_TYPES = ("toar", "stoar", "qarnoldi", "linear", "jd")
+
+#: LU package of the shift-and-invert, serial and parallel. MUMPS pivots;
+#: PETSc's own LU does not, and P(sigma) = sigma^2 M + i sigma B - K is
+#: indefinite: on the N = 400 frictional packing PETSc's LU was 6x slower and
+#: stalled TOAR. ``-gs_modes_st_pc_factor_mat_solver_type petsc`` selects it.
+DEFAULT_LU = "mumps"
 
 
 class PEPSolver:
@@ -115,7 +121,7 @@ class PEPSolver:
             st.setType(SLEPc.ST.Type.SINVERT)
             ksp.setType(PETSc.KSP.Type.PREONLY)
         pc.setType(PETSc.PC.Type.LU)
-        pc.setFactorSolverType("mumps" if comm.size > 1 else "petsc")
+        pc.setFactorSolverType(DEFAULT_LU)
         if ptype == "linear":
             pep.setLinearExplicitMatrix(False)
         if initial_space is not None and len(initial_space):
@@ -158,6 +164,7 @@ class PEPSolver:
         prob = self.problem
         max_it = int(max_it or max(100, 10 * nev))
         lam_form = self._configure(target, nev, tol, max_it, initial_space)
+        max_it = self.pep.getTolerances()[1]
         pep = self.pep
         with self.options.inserted_options():
             try:

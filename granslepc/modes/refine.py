@@ -18,7 +18,7 @@ import numpy as np
 
 from .._petsc import PETSc
 
-__all__ = ["backward_errors", "refine_pairs", "local_dense"]
+__all__ = ["backward_errors", "pair_errors", "refine_pairs", "local_dense"]
 
 log = logging.getLogger(__name__)
 
@@ -42,18 +42,12 @@ def _apply(A: PETSc.Mat, X: PETSc.Mat) -> np.ndarray:
     return out
 
 
-def residuals(problem, omega: np.ndarray, X_local: np.ndarray) -> np.ndarray:
-    """Local rows of ``P(w_j) x_j`` for every column j, (n_local, k). Collective."""
-    if X_local.shape[1] == 0:
-        return np.zeros_like(X_local)
-    X = local_dense(problem, X_local)
-    MX, BX, KX = (_apply(A, X) for A in (problem.M, problem.B, problem.K))
-    X.destroy()
-    return MX * omega**2 + BX * (1j * omega) - KX
+def pair_errors(problem, omega: np.ndarray, X_local: np.ndarray):
+    """Backward error eta and condition number kappa of each pair, (k,) each. Collective.
 
-
-def backward_errors(problem, omega: np.ndarray, X_local: np.ndarray) -> np.ndarray:
-    """Backward error eta (module docstring) of each pair, (k,). Collective.
+    ``kappa = (|w|^2 ||M|| + |w| ||B|| + ||K||) ||x||^2 / (|w| |x^T P'(w) x|)``
+    (Tisseur 2000, Thm. 5; the left eigenvector is conj(x) because M, B, K are
+    symmetric), so that ``|dw| / |w| <= kappa eta`` to first order.
 
     Parameters
     ----------
@@ -65,14 +59,28 @@ def backward_errors(problem, omega: np.ndarray, X_local: np.ndarray) -> np.ndarr
     """
     omega = np.asarray(omega, dtype=complex)
     if len(omega) == 0:
-        return np.zeros(0)
+        return np.zeros(0), np.zeros(0)
     mpi = problem.comm.tompi4py()
-    R = residuals(problem, omega, X_local)
+    X = local_dense(problem, X_local)
+    MX, BX, KX = (_apply(A, X) for A in (problem.M, problem.B, problem.K))
+    X.destroy()
+    R = MX * omega**2 + BX * (1j * omega) - KX
     rn = np.sqrt(mpi.allreduce(np.sum(np.abs(R) ** 2, axis=0)))
-    xn = np.sqrt(mpi.allreduce(np.sum(np.abs(X_local) ** 2, axis=0)))
+    xx = mpi.allreduce(np.sum(np.abs(X_local) ** 2, axis=0))
+    xpx = mpi.allreduce(np.sum(X_local * (MX * (2 * omega) + 1j * BX), axis=0))
     nM, nB, nK = problem.norms
     aw = np.abs(omega)
-    return rn / ((aw**2 * nM + aw * nB + nK) * xn)
+    weight = aw**2 * nM + aw * nB + nK
+    eta = rn / (weight * np.sqrt(xx))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        kappa = weight * xx / (aw * np.abs(xpx))
+    kappa[~np.isfinite(kappa)] = np.inf
+    return eta, kappa
+
+
+def backward_errors(problem, omega: np.ndarray, X_local: np.ndarray) -> np.ndarray:
+    """Backward error eta (module docstring) of each pair, (k,). Collective."""
+    return pair_errors(problem, omega, X_local)[0]
 
 
 def _rayleigh(problem, w, x_local, mpi):
@@ -88,8 +96,9 @@ def _rayleigh(problem, w, x_local, mpi):
     return complex(roots[np.argmin(np.abs(roots - w))])
 
 
-def refine_pairs(problem, omega, X_local, *, target, max_it=6, which=None):
-    """Newton-type refinement of the pairs whose backward error exceeds ``target``.
+def refine_pairs(problem, omega, X_local, *, target, max_it=6, which=None, rtol=None):
+    """Newton-type refinement of the pairs whose backward error exceeds ``target``
+    (or whose first-order relative error bound ``kappa eta`` exceeds ``rtol``).
 
     Each step: w <- root nearest w of the complex-symmetric Rayleigh functional
     ``x^T P(w) x = 0`` (M, B, K symmetric, so the left eigenvector is conj(x)),
@@ -98,16 +107,21 @@ def refine_pairs(problem, omega, X_local, *, target, max_it=6, which=None):
 
     Returns
     -------
-    omega, X_local, eta : refined copies (the other pairs untouched).
+    omega, X_local, eta, kappa : refined copies (the other pairs untouched).
 
     Collective on problem.comm.
     """
     omega = np.array(omega, dtype=complex)
     X_local = np.array(X_local, dtype=complex)
-    eta = backward_errors(problem, omega, X_local)
-    todo = np.flatnonzero(eta > target) if which is None else np.asarray(which)
+    eta, kappa = pair_errors(problem, omega, X_local)
+
+    def good(e, k):
+        return e <= target and (rtol is None or k * e <= rtol)
+
+    todo = (np.flatnonzero([not good(e, k) for e, k in zip(eta, kappa)]) if which is None
+            else np.asarray(which))
     if len(todo) == 0:
-        return omega, X_local, eta
+        return omega, X_local, eta, kappa
     mpi = problem.comm.tompi4py()
     log.info("refining %d pair(s) with backward error above %.1e", len(todo), target)
     ksp = PETSc.KSP().create(problem.comm)
@@ -119,13 +133,13 @@ def refine_pairs(problem, omega, X_local, *, target, max_it=6, which=None):
     pc.setFactorSolverType("mumps")
     for j in todo:
         w, x = omega[j], X_local[:, j].copy()
-        best = (eta[j], w, x.copy())
+        best = (eta[j], w, x.copy(), kappa[j])
         for _ in range(max_it):
             w = _rayleigh(problem, w, x, mpi)
-            e = backward_errors(problem, np.array([w]), x[:, None])[0]
+            e, k = (v[0] for v in pair_errors(problem, np.array([w]), x[:, None]))
             if e < best[0]:
-                best = (e, w, x.copy())
-            if e <= target:
+                best = (e, w, x.copy(), k)
+            if good(e, k):
                 break
             P = problem.evaluate(w)
             D = problem.derivative(w)
@@ -147,6 +161,6 @@ def refine_pairs(problem, omega, X_local, *, target, max_it=6, which=None):
             x = y / ny
             for obj in (P, D, rhs, sol, xv):
                 obj.destroy()
-        eta[j], omega[j], X_local[:, j] = best
+        eta[j], omega[j], X_local[:, j], kappa[j] = best
     ksp.destroy()
-    return omega, X_local, eta
+    return omega, X_local, eta, kappa

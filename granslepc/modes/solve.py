@@ -10,10 +10,14 @@ Three ways to ask (frequencies in SI rad/s):
   ``method="auto"`` when n <= DENSE_AUTO_MAX.
 
 Every returned pair has backward error ``eta <= max(tol / 100, 64 eps)``
-(:mod:`granslepc.modes.refine`); pairs that miss it after SLEPc are refined by
-Newton steps; one that still misses raises :class:`AccuracyError`, or is
-flagged when ``on_inaccurate="flag"``. The factor 1/100 makes ``tol`` the
-relative accuracy of eigenvalues with condition numbers up to 100.
+(:mod:`granslepc.modes.refine`); pairs that miss it after SLEPc, or whose
+first-order relative error bound ``kappa eta`` (kappa: the eigenvalue's
+condition number, ``ModeSet.condition``) exceeds ``tol``, are refined by Newton
+steps. A pair that still misses the backward error raises
+:class:`AccuracyError`, or is flagged when ``on_inaccurate="flag"``; a bound
+``kappa eta`` above tol after refinement (ill-conditioned modes, e.g. near an
+exceptional point xi = xi_c) is reported in ``ModeSet.error_bound``, not
+raised, because no backward-stable method can do better.
 """
 
 from __future__ import annotations
@@ -127,7 +131,7 @@ def finalize(problem, omega, X, *, method, tol, vectors, options, on_inaccurate=
         idx = select(omega)
         omega, X = omega[idx], X[:, idx]
     target_eta = accepted_error(tol)
-    omega, X, eta = refine_pairs(problem, omega, X, target=target_eta)
+    omega, X, eta, kappa = refine_pairs(problem, omega, X, target=target_eta, rtol=tol)
     bad = eta > target_eta
     if np.any(bad) and on_inaccurate == "raise":
         worst = int(np.argmax(eta))
@@ -148,7 +152,7 @@ def finalize(problem, omega, X, *, method, tol, vectors, options, on_inaccurate=
                  zero, ZERO_TOL * scale * problem.frequency_unit)
     return ModeSet(omega * problem.frequency_unit, X if vectors else None, eta,
                    frequency_unit=problem.frequency_unit, omega_n0=omega_n0, method=method,
-                   options=options, flagged=bad, zero_modes=zero, count=count,
+                   options=options, flagged=bad, zero_modes=zero, count=count, condition=kappa,
                    ownership_range=problem.ownership_range, comm=problem.comm,
                    is_half=half, tol=tol)
 

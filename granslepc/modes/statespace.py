@@ -111,7 +111,7 @@ def solve_state_space(problem, *, nev, target, tol=1e-10, vectors=True,
     ksp = st.getKSP()
     ksp.setType(PETSc.KSP.Type.PREONLY)
     ksp.getPC().setType(PETSc.PC.Type.LU)
-    ksp.getPC().setFactorSolverType("mumps" if problem.comm.size > 1 else "petsc")
+    ksp.getPC().setFactorSolverType("mumps")
     with manager.inserted_options():
         eps.setFromOptions()
         eps.solve()

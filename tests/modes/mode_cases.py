@@ -1,0 +1,75 @@
+"""Shared problems for the mode tests: the shipped packings (data/), cached per session."""
+
+import functools
+import pathlib
+
+import numpy as np
+import pytest
+
+import granslepc
+from granslepc.model import Damping, LinearModel
+from granslepc.problem import QuadraticEigenproblem
+
+DATA = pathlib.Path(__file__).resolve().parents[2] / "data"
+EPS = np.finfo(float).eps
+
+
+@functools.lru_cache(maxsize=None)
+def packing(n):
+    path = DATA / f"packing_N{n}.h5"
+    if not path.exists():
+        pytest.skip(f"{path} is not shipped")
+    return granslepc.Packing.load(str(path))
+
+
+@functools.lru_cache(maxsize=None)
+def model(n, friction):
+    """The linear model of a shipped packing. N = 14 frictionless: every grain has
+    fewer than 4 contacts, so the rattler rule would remove all; they are kept
+    (regularization 0: K exactly as linearized, here still positive definite)."""
+    kw = {}
+    if n == 14 and friction == "slip":
+        kw = dict(rattlers="keep", regularization=0.0)
+    return LinearModel.from_packing(packing(n), friction=friction,
+                                    damping=Damping("contact", 0.0), **kw)
+
+
+def problem(n, friction, damping="contact", xi=0.0):
+    """QuadraticEigenproblem of a shipped packing with damping (xi in s)."""
+    m = model(n, friction).with_damping(Damping(damping, xi))
+    return QuadraticEigenproblem.from_model(m)
+
+
+@functools.lru_cache(maxsize=None)
+def undamped(n, friction):
+    """omega_n0 (problem units), ascending, from a dense eigh of (K, M)."""
+    return problem(n, friction).undamped_frequencies()
+
+
+def match(found, exact):
+    """Index of the nearest found eigenvalue for each exact one; asserts one-to-one."""
+    found, exact = np.asarray(found), np.asarray(exact)
+    assert len(found) == len(exact), (len(found), len(exact))
+    d = np.abs(exact[:, None] - found[None, :])
+    idx = np.argmin(d, axis=1)
+    assert len(np.unique(idx)) == len(idx), "two exact roots matched the same computed one"
+    return idx
+
+
+def exact_proportional(w0, xi):
+    """PHYSICS.md 5: both roots of omega^2 + i xi w0^2 omega - w0^2 = 0 per w0 (problem units)."""
+    w0 = np.asarray(w0, float)
+    disc = 1 - (xi * w0 / 2) ** 2
+    under = disc >= 0
+    plus = np.where(under, -1j * xi * w0**2 / 2 + w0 * np.sqrt(np.abs(disc)),
+                    -1j * (xi * w0**2 / 2 - w0 * np.sqrt(np.abs(disc))))
+    minus = np.where(under, -1j * xi * w0**2 / 2 - w0 * np.sqrt(np.abs(disc)),
+                     -1j * (xi * w0**2 / 2 + w0 * np.sqrt(np.abs(disc))))
+    return plus, minus
+
+
+def reference_error(w0):
+    """Relative error of omega_n0 from eigh: absolute error of w0^2 ~ n eps ||K||/m gives
+    |d w0| / w0 <= n eps (w0_max / w0)^2 / 2 (with a factor 4 of margin)."""
+    w0 = np.asarray(w0, float)
+    return 2 * len(w0) * EPS * (w0.max() / w0) ** 2
