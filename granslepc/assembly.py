@@ -9,11 +9,15 @@ Two halves:
   (:func:`assemble_rows`), as scipy CSR. :func:`scipy_stiffness` gives the whole
   K for small systems (the rattler null-space check uses it).
 - PETSc: :func:`petsc_aij` hands one rank's CSR rows to a distributed AIJ
-  matrix in one call (MatMPIAIJSetPreallocationCSR), :func:`petsc_diagonal`
-  and :func:`petsc_vec` build M and vectors. PETSc is imported only there.
+  matrix in one call (in place on one rank, MatCreateSeqAIJWithArrays; one
+  copy on several, MatCreateMPIAIJWithArrays), :func:`petsc_diagonal` and
+  :func:`petsc_vec` build M and vectors. PETSc is imported only there.
 
-Everything is vectorized over contacts (in chunks, to bound the temporary
-memory); there is no Python loop per contact or per matrix entry.
+The sparsity structure and the contact blocks are vectorized numpy (in chunks
+of contacts, to bound the temporaries); the blocks are added into the CSR
+values by one compiled loop (numba), so there is neither a Python loop per
+contact or entry nor a triplet array the size of the matrix. Peak memory on
+one rank is the CSR storage plus chunk-sized temporaries.
 
 Stiffness of one contact (PHYSICS.md section 2)
 -----------------------------------------------
