@@ -473,6 +473,36 @@ class LinearModel:
         parts = self._comm.tompi4py().allgather(v.getArray(readonly=True).copy())
         return np.concatenate(parts)
 
+    def to_grains(self, x):
+        """Per-grain motion of a model vector (all n_dof entries, e.g. a mode).
+
+        Parameters
+        ----------
+        x : array_like, shape (n_dof,)
+            Reduced-unit dofs (translations and L0 theta per grain).
+
+        Returns
+        -------
+        u : ndarray, shape (n_packing_grains, 3)
+            Translations in m (x times length_unit); zero for walls and removed
+            rattlers, so rows match ``packing.positions``.
+        theta : ndarray, shape (n_packing_grains, 3) or None
+            Rotations in rad (friction "stick"), None for "slip".
+        """
+        x = np.asarray(x)
+        if x.shape != (self.n_dof,):
+            raise InputError(f"x must have shape ({self.n_dof},), got {x.shape}")
+        bs = self.dofs_per_grain
+        per = x.reshape(-1, bs)
+        n = self._network.n_grains
+        u = np.zeros((n, 3), dtype=x.dtype)
+        u[self.grain_ids] = per[:, :3] * self.length_unit
+        if bs == 3:
+            return u, None
+        theta = np.zeros((n, 3), dtype=x.dtype)
+        theta[self.grain_ids] = per[:, 3:]  # the dof is L0 theta in units of L0: theta
+        return u, theta
+
     def export(self, directory, format="petsc"):
         """Write M, K, B and the wall coupling to ``directory`` for other solvers.
 

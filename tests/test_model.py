@@ -455,3 +455,19 @@ def test_bad_inputs():
         LinearModel.from_packing(ok, rattlers="drop", comm=SELF)
     with pytest.raises(InputError, match="finite and >= 0"):
         LinearModel.from_packing(ok, damping=Damping("contact", -1.0), comm=SELF)
+
+
+def test_to_grains_and_mpi4py_comm(small):
+    from mpi4py import MPI
+    model = LinearModel.from_packing(small, friction="stick", comm=MPI.COMM_SELF)
+    assert model.comm.getSize() == 1
+    x = np.arange(model.n_dof, dtype=float)
+    u, theta = model.to_grains(x)
+    assert u.shape == theta.shape == (small.n_grains, 3)
+    i = 5
+    g = model.grain_ids[i]
+    np.testing.assert_array_equal(u[g], x[6 * i:6 * i + 3] * model.length_unit)
+    np.testing.assert_array_equal(theta[g], x[6 * i + 3:6 * i + 6])
+    assert (u[small.fixed] == 0).all() and (u[model.removed_rattlers] == 0).all()
+    with pytest.raises(InputError, match="shape"):
+        model.to_grains(x[:-1])
