@@ -205,13 +205,19 @@ def _pep_window(solver, problem, a, b, tol, nev_shift, rounds=3):
     so far, of height H (plus a margin); a disk covers the band over a width
     2 sqrt(r^2 - H^2/4), the step to the next shift. When r is too small for
     the band, the shift is redone with twice the pairs. Each round that the
-    count rejects doubles the pairs per shift.
+    count rejects doubles the pairs per shift and covers the whole strip
+    ``-beta/2 <= Im omega <= 0`` in which modes can lie.
     """
     ws, Xs = [], []
     n2 = 2 * problem.n
-    for _ in range(rounds):
+    for round_ in range(rounds):
         sigma = complex(a, 0.0)
         lo_im, hi_im = None, None
+        if round_ > 0:
+            # the count said modes are missing: cover the whole strip that can hold
+            # modes, -beta/2 <= Im omega <= 0 (QuadraticEigenproblem.damping_bound)
+            lo_im, hi_im = -0.5 * problem.damping_bound, 0.0
+            sigma = complex(a, 0.5 * lo_im)
         shifts = 0
         nev = nev_shift
         while True:
