@@ -6,7 +6,9 @@ all set explicitly (SLEPc 3.18 and later read omitted arguments differently):
 
 - type TOAR on the omega-form ``[-K, iB, M]``, problem type GENERAL; STOAR
   runs on the real symmetric lambda-form ``[K, B, M]`` (``omega = i lambda``,
-  problem type HERMITIAN), the only form in which its symmetric Lanczos applies;
+  problem type HERMITIAN), the only form in which its symmetric Lanczos applies,
+  so it needs a target on the imaginary omega axis (a real lambda shift);
+- QARNOLDI without scaling (SLEPc 3.18 mis-scales its target otherwise);
 - ST sinvert at the target, KSP preonly + LU by MUMPS (serial and parallel,
   see DEFAULT_LU); JD gets ST precond with the same LU as preconditioner;
 - scaling PEP_SCALE_SCALAR with ``alpha = sqrt(||K||_2 / ||M||_2)`` (Fan,
@@ -88,6 +90,11 @@ class PEPSolver:
         comm = prob.comm
         ptype = self.pep_type
         lam_form = ptype == "stoar"
+        if lam_form and abs(complex(target).real) > 1e-12 * abs(target):
+            raise InputError(
+                "pep_type stoar works on the real symmetric lambda-form (omega = i lambda) "
+                "and needs a real shift lambda, i.e. a target on the imaginary omega axis "
+                f"(overdamped modes); got target {target:.6g}. Use toar for other targets")
         if self.pep is None:
             self.pep = SLEPc.PEP().create(comm)
             self.pep.setOptionsPrefix(self.options.prefix)
@@ -105,7 +112,11 @@ class PEPSolver:
         nM, _, nK = prob.norms
         alpha = float(np.sqrt(nK / nM)) if nK > 0 else 1.0
         sigma = -1j * target if lam_form else target
-        pep.setScale(SLEPc.PEP.Scale.SCALAR, alpha=alpha, Dl=None, Dr=None, its=5,
+        # QARNOLDI in SLEPc 3.18 with scalar scaling and sinvert converges to the
+        # eigenvalues near a wrongly scaled target (seen on the N = 14 packing):
+        # no scaling for it (reduced units keep its coefficients of order one)
+        scale = SLEPc.PEP.Scale.NONE if ptype == "qarnoldi" else SLEPc.PEP.Scale.SCALAR
+        pep.setScale(scale, alpha=alpha, Dl=None, Dr=None, its=5,
                      lbda=float(abs(target)) if target != 0 else 1.0)
         pep.setRefine(SLEPc.PEP.Refine.NONE, npart=1, tol=tol, its=1,
                       scheme=SLEPc.PEP.RefineScheme.SCHUR)

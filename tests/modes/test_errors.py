@@ -1,0 +1,71 @@
+"""Bad input and hard cases raise errors that name what to change."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from granslepc.errors import AccuracyError, ConvergenceError, InputError
+from granslepc.modes import solve_modes
+from granslepc.problem import QuadraticEigenproblem
+
+from mode_cases import problem, undamped
+
+
+def chain_with_free_end(n=30):
+    """A free-free chain: K has the rigid translation as null vector (two zero modes,
+    omega = 0 twice, since B = 0.01 K annihilates it too)."""
+    main = np.full(n, 2.0)
+    main[[0, -1]] = 1.0
+    K = sp.diags([main, -np.ones(n - 1), -np.ones(n - 1)], [0, 1, -1]).tocsr()
+    return QuadraticEigenproblem.from_matrices(sp.eye(n), 0.01 * K, K)
+
+
+def test_zero_modes_detected_and_target_at_zero():
+    p = chain_with_free_end()
+    ms = solve_modes(p, method="dense")
+    # the double zero (a Jordan block) is computed as two values ~sqrt(eps) apart
+    assert ms.zero_modes == 2
+    with pytest.raises(InputError, match="target"):
+        solve_modes(p, nev=3, target=0.0, method="pep")
+    # a target away from zero works and finds the zero mode among the nearest
+    near = solve_modes(p, nev=3, target=0.05, method="pep")
+    assert near.zero_modes >= 1
+
+
+def test_bad_requests():
+    p = problem(14, "stick", "contact", 1e-7)
+    fu = p.frequency_unit
+    with pytest.raises(InputError, match="nev"):
+        solve_modes(p, nev=p.n + 1, target=fu)
+    with pytest.raises(InputError, match="target"):
+        solve_modes(p, nev=3)
+    with pytest.raises(InputError, match="either window"):
+        solve_modes(p, nev=3, target=fu, window=(1, 2))
+    with pytest.raises(InputError, match="0 < a < b"):
+        solve_modes(p, window=(0.0, fu))
+    with pytest.raises(InputError, match="method"):
+        solve_modes(p, method="arpack")
+    top = undamped(14, "stick")[-1] * fu
+    with pytest.raises(InputError, match="holds no mode"):
+        solve_modes(p, window=(2 * top, 3 * top), method="pep")
+    with pytest.raises(InputError, match="holds no mode"):
+        solve_modes(p, window=(2 * top, 3 * top), method="dense")
+
+
+def test_non_convergence_names_the_option():
+    w0 = undamped(400, "slip")
+    p = problem(400, "slip", "contact", 1e-7)
+    with pytest.raises(ConvergenceError, match="pep_max_it"):
+        solve_modes(p, nev=200, target=w0[500] * p.frequency_unit, method="pep",
+                    solver_parameters={"pep_max_it": 1, "pep_ncv": 210})
+
+
+def test_inaccurate_pairs_raise_or_are_flagged(monkeypatch):
+    """A pair whose backward error cannot be met raises, or is flagged on request."""
+    from granslepc.modes import solve as solve_mod
+    p = problem(14, "stick", "contact", 1e-7)
+    monkeypatch.setattr(solve_mod, "accepted_error", lambda tol: 1e-300)
+    with pytest.raises(AccuracyError, match="backward error"):
+        solve_modes(p, method="dense")
+    ms = solve_modes(p, method="dense", on_inaccurate="flag")
+    assert ms.flagged.all() and len(ms) == p.n

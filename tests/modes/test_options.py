@@ -1,0 +1,52 @@
+"""Solver options: prefix, parameters inserted only around the solve, command line wins;
+every PEP type selectable."""
+
+import numpy as np
+import pytest
+
+from granslepc._petsc import PETSc
+from granslepc.errors import InputError
+from granslepc.modes import PEP_TYPES, solve_modes
+
+from mode_cases import match, problem, undamped
+
+
+def test_command_line_wins_and_parameters_are_removed():
+    p = problem(14, "stick", "contact", 1e-7)
+    opts = PETSc.Options()
+    opts.setValue("gs_modes_pep_type", "qarnoldi")  # as if given on the command line
+    try:
+        ms = solve_modes(p, nev=5, target=undamped(14, "stick")[20] * 1.001 * p.frequency_unit,
+                         method="pep", solver_parameters={"pep_type": "toar", "pep_ncv": 40})
+    finally:
+        opts.delValue("gs_modes_pep_type")
+    assert ms.method == "pep:qarnoldi"
+    assert ms.options["gs_modes_pep_ncv"] == "40"
+    assert not opts.hasName("gs_modes_pep_ncv")  # inserted only around the solve
+
+
+@pytest.mark.parametrize("pep_type", PEP_TYPES)
+def test_every_pep_type(pep_type):
+    p = problem(14, "stick", "contact", 1e-7)
+    w0 = undamped(14, "stick")
+    fu = p.frequency_unit
+    # stoar runs on the real symmetric lambda-form: its shift lambda = -i omega must be
+    # real, so its target is on the imaginary omega axis
+    target = -0.3j * fu if pep_type == "stoar" else 0.5 * (w0[20] + w0[21]) * fu
+    nev = 4 if pep_type == "jd" else 8
+    dense = solve_modes(p, method="dense")
+    ms = solve_modes(p, nev=nev, target=target, method="pep",
+                     solver_parameters={"pep_type": pep_type, "pep_max_it": 2000})
+    assert ms.method == f"pep:{pep_type}"
+    ref = dense.omega[np.argsort(np.abs(dense.omega - target))[:nev]]
+    idx = match(ms.omega, ref)
+    # both sides meet kappa eta <= tol = 1e-10
+    assert np.max(np.abs(ms.omega[idx] - ref) / np.abs(ref)) <= 2e-10
+    assert ms.backward_error.max() <= 1e-12
+
+
+def test_stoar_needs_an_imaginary_target():
+    p = problem(14, "stick", "contact", 1e-7)
+    with pytest.raises(InputError, match="stoar"):
+        solve_modes(p, nev=4, target=p.frequency_unit, method="pep",
+                    solver_parameters={"pep_type": "stoar"})
