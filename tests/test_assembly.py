@@ -90,18 +90,25 @@ def test_petsc_aij_round_trip(comm):
     assert abs(gather_csr(M) - A).max() == 0.0
 
 
+PARALLEL_CASES = {
+    "slip": dict(friction="slip"),
+    "stick": dict(friction="stick"),
+    "stick-proportional-prestress": dict(friction="stick", prestress=True,
+                                         damping=Damping("proportional", 2e-4)),
+    "slip-keep": dict(friction="slip", rattlers="keep", regularization=1e-3),
+}
+
+
 @pytest.mark.mpi
-@pytest.mark.parametrize("friction", ["slip", "stick"])
-def test_parallel_assembly_equals_serial(comm, friction):
+@pytest.mark.parametrize("case", sorted(PARALLEL_CASES))
+def test_parallel_assembly_equals_serial(comm, case):
     """Matrices on COMM_WORLD (any number of ranks), gathered, equal a COMM_SELF assembly."""
     from granslepc._petsc import PETSc
-    packing = rattler_packing().packing if friction == "slip" else \
+    opts = {"damping": Damping("contact", 2e-4), **PARALLEL_CASES[case]}
+    packing = rattler_packing().packing if case == "slip" else \
         synthetic_packing(400, seed=5).packing
-    damping = Damping("contact", 2e-4)
-    par = LinearModel.from_packing(packing, friction=friction, damping=damping,
-                                   comm=PETSc.COMM_WORLD)
-    ser = LinearModel.from_packing(packing, friction=friction, damping=damping,
-                                   comm=PETSc.COMM_SELF)
+    par = LinearModel.from_packing(packing, comm=PETSc.COMM_WORLD, **opts)
+    ser = LinearModel.from_packing(packing, comm=PETSc.COMM_SELF, **opts)
     assert par.comm.getSize() == comm.size
     lo, hi = par.K.getOwnershipRange()
     g0, g1 = par.grain_range
