@@ -206,6 +206,12 @@ class ContactNetwork:
                  int((kind == MOBILE_WALL).sum()))
         return net
 
+    def __repr__(self):
+        counts = np.bincount(self.kind, minlength=3)
+        return (f"ContactNetwork(n_grains={self.n_grains}, n_contacts={self.n_contacts}, "
+                f"mobile_mobile={counts[MOBILE_MOBILE]}, mobile_wall={counts[MOBILE_WALL]}, "
+                f"wall_wall={counts[WALL_WALL]}, removed={self.removed.size})")
+
     # -- derived quantities ------------------------------------------------
     @property
     def n_grains(self) -> int:

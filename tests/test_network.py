@@ -65,6 +65,8 @@ def test_contact_geometry():
     np.testing.assert_array_equal(net.coordination, z)
     with pytest.raises(ValueError):
         net.pairs[0, 0] = 1  # read-only
+    assert repr(net).startswith(f"ContactNetwork(n_grains={packing.n_grains}, "
+                                f"n_contacts={net.n_contacts}")
 
 
 def test_grain_on_wall_contact():
