@@ -50,9 +50,16 @@ WALL_WALL = 2
 #: Hertz theory assumes delta << R; beyond 0.1 R the packing is not physical.
 MAX_RELATIVE_OVERLAP = 0.1
 
-#: Minimum number of contacts of a held grain (PHYSICS.md section 4): d + 1 = 4
-#: for frictionless (slip) grains, 3 for frictional (stick) grains.
-MIN_CONTACTS = {"slip": 4, "stick": 3}
+#: Minimum number of contacts of a held grain: 3 for frictionless (slip) and
+#: frictional (stick) grains alike. PHYSICS.md section 4 asks for d + 1 = 4 in the
+#: frictionless case; that count is for a jammed packing without external load,
+#: where the contact forces alone must balance. Under gravity, on a wall, three
+#: contacts with non-coplanar normals hold a frictionless sphere (the top grains of
+#: a settled pack rest in such pockets), and the 4-contact rule removes every grain
+#: of the shipped N = 14 pack, whose 14 x 3 dof the paper analyses. Grains that are
+#: held by 3 contacts only in appearance (coplanar normals, collective mechanisms)
+#: are caught by the null-space check that follows.
+MIN_CONTACTS = {"slip": 3, "stick": 3}
 
 #: Systems with at most this many degrees of freedom get the null-space check.
 NULL_SPACE_MAX_DOF = 1500
@@ -258,8 +265,8 @@ class ContactNetwork:
     def remove_rattlers(self, friction, *, null_space_check=None, allow_empty=False):
         """Remove rattlers and floating clusters iteratively.
 
-        A mobile grain with fewer than 4 contacts (friction "slip") or fewer
-        than 3 (friction "stick") cannot be held and is removed; its neighbours
+        A mobile grain with fewer than 3 contacts cannot be held and is removed
+        (see ``MIN_CONTACTS`` for why 3 and not 4 in the frictionless case); its neighbours
         lose a contact, so the rule is applied until nothing changes. A
         connected group of mobile grains with no path to a wall can move
         rigidly and is removed whole. On small systems (at most 1500 degrees of

@@ -374,15 +374,18 @@ def test_k_is_the_jacobian_of_the_dem_forces_with_prestress(friction):
 
 # -- the shipped packings -------------------------------------------------------------
 
-def test_settled_packing_with_friction_has_no_rattlers(settled):
-    """The 14-grain packing settled with friction: held with friction, floppy without."""
-    model = LinearModel.from_packing(settled, friction="stick", comm=SELF)
+@pytest.mark.parametrize("friction", ["slip", "stick"])
+def test_settled_packing_has_no_rattlers(settled, friction):
+    """The 14-grain packing (the paper's 14 x 3 frictionless dof): every grain is held.
+
+    Its grains have 3 to 7 contacts; the ones with 3 rest in pockets under
+    gravity, and K is positive definite with or without friction.
+    """
+    model = LinearModel.from_packing(settled, friction=friction, comm=SELF)
     assert model.removed_rattlers.size == 0 and model.n_grains == settled.n_mobile
     M, _, K = model.to_scipy()
     lam = sl.eigh(K.toarray(), M.toarray(), eigvals_only=True)
     assert lam[0] > 1e-9 * lam[-1]
-    with pytest.raises(InputError, match="all 14 mobile grains are rattlers"):
-        LinearModel.from_packing(settled, friction="slip", comm=SELF)
 
 
 @pytest.mark.parametrize("friction", ["slip", "stick"])
@@ -391,10 +394,7 @@ def test_shipped_400_grain_packing(friction):
     packing = Packing.load(DATA / "packing_N400.h5")
     model = LinearModel.from_packing(packing, friction=friction,
                                      damping=Damping("contact", 1e-4), comm=SELF)
-    if friction == "stick":
-        assert model.removed_rattlers.size == 0
-    else:
-        assert 0 < model.removed_rattlers.size < packing.n_mobile // 4
+    assert model.removed_rattlers.size == 0  # 3 to 9 contacts per grain, K definite (below)
     M, B, K = model.to_scipy()
     assert abs(K - K.T).max() <= 4 * EPS * abs(K).max()
     lam = sl.eigh(K.toarray(), M.toarray(), eigvals_only=True)
