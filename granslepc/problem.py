@@ -276,7 +276,7 @@ class QuadraticEigenproblem:
                             "definiteness not verified")
 
     def _proportionality(self):
-        """c with ``B = c K`` to 64 eps (Frobenius), or None."""
+        """C with ``B = c K`` to 64 eps (Frobenius), or None."""
         comm = self.comm.tompi4py()
         Bl, Kl = _local_csr(self.B), _local_csr(self.K)
         bk = comm.allreduce(complex(Bl.multiply(Kl).sum()))
@@ -364,7 +364,7 @@ class QuadraticEigenproblem:
 
     @cached_property
     def damping_bound(self) -> float:
-        """beta with ``-beta/2 <= Im omega`` for every mode with Re omega != 0.
+        """Beta with ``-beta/2 <= Im omega`` for every mode with Re omega != 0.
 
         From ``x^H P(omega) x = 0``: ``omega = (-i b +- sqrt(4 m k - b^2)) / (2m)``
         with ``m = x^H M x``, ``b = x^H B x``, ``k = x^H K x``; Re omega != 0

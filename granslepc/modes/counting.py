@@ -108,7 +108,7 @@ def _parity(perm: np.ndarray) -> int:
 
 
 def _logdet(M, B, K, z: complex) -> complex:
-    """log det P(z) = log|det| + i arg (arg modulo 2 pi), from a sparse LU."""
+    """Log det P(z) = log|det| + i arg (arg modulo 2 pi), from a sparse LU."""
     P = (z * z) * M + (1j * z) * B - K
     lu = spla.splu(sp.csc_matrix(P), permc_spec="COLAMD")
     d = lu.U.diagonal()
@@ -131,7 +131,8 @@ def _wrap(x: float) -> float:
 
 class Unresolved(AccuracyError):
     """The phase along the contour needs more points than allowed (a list with
-    missing modes, or an eigenvalue on the contour)."""
+    missing modes, or an eigenvalue on the contour).
+    """
 
 
 def contour_count(M, B, K, a: float, b: float, beta: float, *, known=None,
@@ -178,8 +179,9 @@ def contour_count(M, B, K, a: float, b: float, beta: float, *, known=None,
     eps_n = 1e-7 * scale
 
     def rate(z, t):
-        """d arg q / ds along the unit tangent t, by Cauchy-Riemann from the
-        change of log|q| along the inward normal i t (no 2 pi ambiguity)."""
+        """D arg q / ds along the unit tangent t, by Cauchy-Riemann from the
+        change of log|q| along the inward normal i t (no 2 pi ambiguity).
+        """
         return -(logq(z + 1j * t * eps_n).real - logq(z).real) / eps_n
 
     total = 0.0

@@ -14,7 +14,7 @@ DATA = pathlib.Path(__file__).resolve().parents[2] / "data"
 EPS = np.finfo(float).eps
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def packing(n):
     path = DATA / f"packing_N{n}.h5"
     if not path.exists():
@@ -22,7 +22,7 @@ def packing(n):
     return granslepc.Packing.load(str(path))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def model(n, friction):
     """The linear model of a shipped packing. N = 14 frictionless: every grain has
     fewer than 4 contacts, so the rattler rule would remove all; they are kept
@@ -40,7 +40,7 @@ def problem(n, friction, damping="contact", xi=0.0):
     return QuadraticEigenproblem.from_model(m)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def undamped(n, friction):
     """omega_n0 (problem units), ascending, from a dense eigh of (K, M)."""
     return problem(n, friction).undamped_frequencies()

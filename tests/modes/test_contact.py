@@ -2,10 +2,9 @@
 
 import numpy as np
 import pytest
+from mode_cases import match, problem, undamped
 
 from granslepc.modes import determinant_zeros, solve_modes, solve_state_space
-
-from mode_cases import match, problem, undamped
 
 # Each method returns pairs with backward error eta <= 1e-12 and condition numbers
 # kappa <= ~1e2 here, so each eigenvalue has relative error <= kappa eta ~ 1e-10;

@@ -3,12 +3,11 @@
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from mode_cases import problem, undamped
 
 from granslepc.errors import AccuracyError, ConvergenceError, InputError
 from granslepc.modes import solve_modes
 from granslepc.problem import QuadraticEigenproblem
-
-from mode_cases import problem, undamped
 
 
 def chain_with_free_end(n=30):

@@ -2,10 +2,9 @@
 
 import numpy as np
 import pytest
+from mode_cases import match, problem, undamped
 
 from granslepc.modes import solve_modes, solve_state_space
-
-from mode_cases import match, problem, undamped
 
 
 @pytest.mark.mpi

@@ -3,12 +3,11 @@ every PEP type selectable."""
 
 import numpy as np
 import pytest
+from mode_cases import match, problem, undamped
 
 from granslepc._petsc import PETSc
 from granslepc.errors import InputError
 from granslepc.modes import PEP_TYPES, solve_modes
-
-from mode_cases import match, problem, undamped
 
 
 def test_command_line_wins_and_parameters_are_removed():

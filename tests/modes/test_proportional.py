@@ -2,10 +2,9 @@
 
 import numpy as np
 import pytest
+from mode_cases import EPS, exact_proportional, match, problem, reference_error, undamped
 
 from granslepc.modes import solve_modes
-
-from mode_cases import EPS, exact_proportional, match, problem, reference_error, undamped
 
 RTOL = 1e-10  # the requirement, relative
 

@@ -1,10 +1,9 @@
 """Windows in Re omega: the PEP's modes equal the dense path's, and the count agrees."""
 
 import numpy as np
+from mode_cases import match, problem, undamped
 
 from granslepc.modes import solve_modes
-
-from mode_cases import match, problem, undamped
 
 
 def test_window_n400_contact_damping_matches_dense():

@@ -1,0 +1,129 @@
+"""Speed of the mode solvers, as ratios against baselines measured in the same run.
+
+    python benchmarks/bench_modes.py            # N = 400 parts
+    python benchmarks/bench_modes.py --large    # also the synthetic N ~ 1e4 packing
+
+1. All modes of N = 400 frictionless (n = 1200, rattlers kept): granslepc's dense
+   path vs scipy.linalg.eig on the companion linearization (vectors included), on
+   the reduced and on the badly scaled SI matrices.
+2. 50 modes nearest a target: granslepc's PEP vs scipy.sparse.linalg.eigs (ARPACK,
+   shift-invert with splu) on the linearization, same tolerance.
+3. Time and max backward error per PEP type at tol 1e-6 ... 1e-12.
+"""
+
+import pathlib
+import sys
+import time
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+import granslepc
+from granslepc.model import Damping, LinearModel
+from granslepc.modes import PEP_TYPES, backward_errors, solve_modes
+from granslepc.problem import QuadraticEigenproblem
+
+DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
+
+
+def companion(M, B, K):
+    """L(w) = w E - A with A = [[-iB, K], [I, 0]], E = diag(M, I); v = [w x, x]."""
+    n = M.shape[0]
+    eye = sp.eye(n, format="csr")
+    A = sp.bmat([[-1j * B, K], [eye, None]], format="csc")
+    E = sp.bmat([[M, None], [None, eye]], format="csc")
+    return A, E
+
+
+def eta_of(problem, w, V):
+    n = problem.n
+    X = V[n:] / np.linalg.norm(V[n:], axis=0)
+    return backward_errors(problem, w, X)
+
+
+def bench_dense(model):
+    print("== all modes, N = 400 frictionless (n = %d)" % model.n_dof)
+    red = QuadraticEigenproblem.from_model(model)
+    M, B, K = red.to_scipy()
+    mu, su = model.mass_unit, model.stiffness_unit
+    tu = model.time_unit
+    SI = QuadraticEigenproblem.from_matrices(M * mu, B * (su * tu), K * su)
+    for name, prob in (("reduced", red), ("SI (badly scaled)", SI)):
+        Mx, Bx, Kx = prob.to_scipy()
+        t = time.perf_counter()
+        ms = solve_modes(prob, method="dense")
+        t_gs = time.perf_counter() - t
+        A, E = companion(Mx, Bx, Kx)
+        t = time.perf_counter()
+        w, V = sla.eig(A.toarray(), E.toarray())
+        t_sp = time.perf_counter() - t
+        ok = np.isfinite(w)
+        eta_sp = eta_of(prob, w[ok], V[:, ok])
+        print(f"  {name:18s} granslepc {t_gs:7.2f} s  max eta {ms.backward_error.max():.1e}"
+              f" | scipy.linalg.eig {t_sp:7.2f} s  max eta {eta_sp.max():.1e}"
+              f" | time ratio {t_gs / t_sp:.2f}, eta ratio {eta_sp.max() / ms.backward_error.max():.0f}")
+
+
+def bench_target(model, label, nev=50, tol=1e-10):
+    prob = QuadraticEigenproblem.from_model(model)
+    M, B, K = prob.to_scipy()
+    w0 = spla.eigsh(K, k=1, M=M, sigma=0.5, return_eigenvectors=False)
+    target = complex(np.sqrt(abs(w0[0])) * 1.01, 0.0)
+    print(f"== {nev} modes nearest {target.real:.3g} (reduced), {label} (n = {prob.n})")
+    t = time.perf_counter()
+    ms = solve_modes(prob, nev=nev, target=target * prob.frequency_unit, method="pep", tol=tol)
+    t_gs = time.perf_counter() - t
+    A, E = companion(M, B, K)
+    t = time.perf_counter()
+    lu = spla.splu((A - target * E).tocsc())
+    op = spla.LinearOperator(A.shape, matvec=lu.solve, dtype=complex)
+    w, V = spla.eigs(A, k=nev, M=E, sigma=target, OPinv=op, tol=tol)
+    t_sp = time.perf_counter() - t
+    eta_sp = eta_of(prob, w, V)
+    print(f"  granslepc PEP {t_gs:7.2f} s  max eta {ms.backward_error.max():.1e}"
+          f" | scipy eigs {t_sp:7.2f} s  max eta {eta_sp.max():.1e}"
+          f" | speed-up {t_sp / t_gs:.1f}x")
+    return prob, target
+
+
+def bench_types(prob, target, nev=50):
+    print(f"== PEP types, {nev} modes nearest {target.real:.3g}: time (s) / max backward error")
+    print("  type      " + "".join(f"  tol {tol:.0e}      " for tol in (1e-6, 1e-8, 1e-10, 1e-12)))
+    for ptype in PEP_TYPES:
+        tgt = -1j * abs(target) if ptype == "stoar" else target
+        row = f"  {ptype:9s}"
+        for tol in (1e-6, 1e-8, 1e-10, 1e-12):
+            t = time.perf_counter()
+            try:
+                ms = solve_modes(prob, nev=nev if ptype != "jd" else 10,
+                                 target=tgt * prob.frequency_unit, method="pep", tol=tol,
+                                 on_inaccurate="flag",
+                                 solver_parameters={"pep_type": ptype, "pep_max_it": 3000})
+                row += f"  {time.perf_counter() - t:6.2f} / {ms.backward_error.max():.0e}"
+            except granslepc.GranslepcError as exc:
+                row += f"  failed ({type(exc).__name__})"
+        print(row, flush=True)
+
+
+def main(large=False):
+    pk = granslepc.Packing.load(str(DATA / "packing_N400.h5"))
+    slip = LinearModel.from_packing(pk, friction="slip", rattlers="keep", regularization=0.0,
+                                    damping=Damping("contact", 2e-7))
+    bench_dense(slip)
+    stick = LinearModel.from_packing(pk, friction="stick", damping=Damping("contact", 2e-7))
+    prob, target = bench_target(stick, "N = 400 frictional")
+    if large:
+        from granslepc.testing import synthetic_packing
+        big = LinearModel.from_packing(synthetic_packing(10000).packing, friction="stick",
+                                       damping=Damping("contact", 2e-7))
+        bench_target(big, "synthetic N ~ 1e4 frictional")
+    bench_types(prob, target)
+    print("Default: TOAR with MUMPS shift-and-invert and scalar scaling: fastest here at "
+          "every tolerance among the types that converge for any target, and it needs no "
+          "Hermitian structure (STOAR only applies to targets on the imaginary axis).")
+
+
+if __name__ == "__main__":
+    main(large="--large" in sys.argv)
