@@ -316,8 +316,8 @@ def advance(nsteps, dt, x, v, w, F, T, x_build, half_skin, inv_m, inv_I, mobile,
 
 
 @nb.njit(cache=True)
-def _scaled_inverse_masses(radii, pi, pj, delta, estar, k_floor, inv_m):
-    """inv_m_i = 1 / max(sum_c 2 E* a_c, k_floor) (FIRE masses in units with dt = 1)."""
+def _scaled_inverse_masses(radii, pi, pj, delta, estar, k_floor, mass_factor, inv_m):
+    """inv_m_i = 1 / (mass_factor max(sum_c 2 E* a_c, k_floor)) (FIRE masses, dt ~ 1)."""
     for i in range(inv_m.shape[0]):
         inv_m[i] = 0.0
     for k in range(pi.shape[0]):
@@ -328,11 +328,12 @@ def _scaled_inverse_masses(radii, pi, pj, delta, estar, k_floor, inv_m):
             inv_m[i] += kn
             inv_m[j] += kn
     for i in range(inv_m.shape[0]):
-        inv_m[i] = 1.0 / max(inv_m[i], k_floor)
+        inv_m[i] = 1.0 / (mass_factor * max(inv_m[i], k_floor))
 
 
 @nb.njit(cache=True)
-def fire(nmax, x, v, F, x_build, half_skin, inv_m, k_floor, max_move, mobile, masses, gravity,
+def fire(nmax, x, v, F, x_build, half_skin, inv_m, k_floor, mass_factor, max_move, mobile,
+         masses, gravity,
          fscale_inv, tol, radii, pi, pj, ps, box, ft, fn_out, delta_out, estar, state, du, dth,
          zero, stats):
     """FIRE energy minimisation of frictionless Hertz grains (translations only).
@@ -340,8 +341,9 @@ def fire(nmax, x, v, F, x_build, half_skin, inv_m, k_floor, max_move, mobile, ma
     FIRE (Bitzek et al., PRL 97, 170201 (2006)) with the backtracking of
     FIRE 2.0 (Guenole et al., Comput. Mater. Sci. 175, 109584 (2020)).
     ``state`` = [dt, alpha, n_positive, dt_max, n_resets]. The masses are
-    scaled to the local stiffness, 1/inv_m_i = max(sum_c k_n,c, k_floor) with
-    time in units where the stable step is ~1, recomputed every step; no grain
+    scaled to the local stiffness, 1/inv_m_i = mass_factor max(sum_c k_n,c,
+    k_floor) with time in units where the stable step is ~1, recomputed every
+    step; no grain
     moves more than ``max_move`` per step; the FIRE mixing uses mass-weighted
     norms (FIRE in the coordinates sqrt(m) x). Stops when
     max_i |F_i| * fscale_inv[i] < tol over mobile grains (returns +steps), when
@@ -349,7 +351,7 @@ def fire(nmax, x, v, F, x_build, half_skin, inv_m, k_floor, max_move, mobile, ma
     """
     n = x.shape[0]
     h2 = half_skin * half_skin
-    _scaled_inverse_masses(radii, pi, pj, delta_out, estar, k_floor, inv_m)
+    _scaled_inverse_masses(radii, pi, pj, delta_out, estar, k_floor, mass_factor, inv_m)
     dt = state[0]
     alpha = state[1]
     npos = state[2]
@@ -400,7 +402,7 @@ def fire(nmax, x, v, F, x_build, half_skin, inv_m, k_floor, max_move, mobile, ma
                     x[i, a] += du[i, a]
         contact_forces(x, du, dth, zero, zero, radii, pi, pj, ps, box, ft, fn_out, delta_out,
                        estar, 0.0, 0.0, 0, 0.0, 0.0, F, zero, zero, zero, stats)
-        _scaled_inverse_masses(radii, pi, pj, delta_out, estar, k_floor, inv_m)
+        _scaled_inverse_masses(radii, pi, pj, delta_out, estar, k_floor, mass_factor, inv_m)
         worst = 0.0
         for i in range(n):
             if mobile[i]:

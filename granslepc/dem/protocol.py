@@ -208,8 +208,8 @@ def generate_packing(n_grains: int, seed: int, grains: Grains = _PAPER_GRAINS, *
     report("release", 0.0, "gravity on, frictionless relaxation")
     sim = Simulation(packing, mu=0.0)
     weight_inv = 1.0 / (sim.masses * np.linalg.norm(sim.gravity))
-    k_floor = 1e-2 * _hertz_stiffness(grains, sim.radii, float(sim.masses.mean()) * 9.8)
-    _relax(sim, settings.release_tolerance, weight_inv, settings, k_floor, "release")
+    k_floor = _hertz_stiffness(grains, sim.radii, float(sim.masses.mean()) * 9.8)
+    _relax(sim, settings.release_tolerance, weight_inv, settings, k_floor, "release", report)
     report("release", 1.0, f"max |F|/mg = {sim.max_unbalanced_ratio():.3g}")
 
     packing = sim.to_packing()
@@ -218,7 +218,8 @@ def generate_packing(n_grains: int, seed: int, grains: Grains = _PAPER_GRAINS, *
     report("polish", 0.0, "final frictionless relaxation")
     packing = sim.to_packing()
     sim = Simulation(packing, mu=0.0)
-    _relax(sim, settings.equilibrium_tolerance, weight_inv, settings, k_floor, "polish")
+    _relax(sim, settings.equilibrium_tolerance, weight_inv, settings, k_floor, "polish",
+           report)
     final = sim.max_unbalanced_ratio()
     report("polish", 1.0, f"max |F|/mg = {final:.3g}")
 
@@ -299,9 +300,21 @@ def _hertz_stiffness(grains, radii, force):
     return 2.0 * estar * math.sqrt(rstar * delta)
 
 
-def _relax(sim, tol, fscale_inv, settings, k_floor, stage):
+def _relax(sim, tol, fscale_inv, settings, k_floor, stage, report=None):
+    first = []
+
+    def on_chunk(steps, worst):
+        # progress on a log scale from the first figure down to the tolerance
+        first.append(worst)
+        best = min(first)
+        span = math.log(max(first[0], tol * 1.0001) / tol)
+        done = math.log(max(first[0], best) / max(best, tol)) / span
+        report(stage, min(1.0, max(0.0, done)), f"{steps} FIRE steps, max |F| = {worst:.3g} "
+                                                f"(tolerance {tol:g})")
+
     # FIRE in stiffness-scaled masses: the time unit is arbitrary, 1 s
-    converged, steps = sim._fire(tol, fscale_inv, settings.max_fire_steps, 1.0, k_floor)
+    converged, steps = sim._fire(tol, fscale_inv, settings.max_fire_steps, 1.0, k_floor,
+                                 on_chunk if report is not None else None)
     if not converged:
         m = ~sim.fixed
         worst = float((np.linalg.norm(sim._F[m], axis=1) * fscale_inv[m]).max())

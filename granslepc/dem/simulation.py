@@ -557,16 +557,19 @@ class Simulation:
         n = self.n_grains
         self._evaluate(np.zeros((n, 3)), np.zeros((n, 3)))
 
-    def _fire(self, tol, fscale_inv, max_steps, dt_max, k_floor):
+    def _fire(self, tol, fscale_inv, max_steps, dt_max, k_floor, on_chunk=None,
+              mass_factor=0.55):
         """FIRE minimisation, frictionless, translations only (see kernels.fire).
 
-        The FIRE masses are scaled to the local stiffness, m_i = dt_max^2 *
-        max(sum_c k_n,c, k_floor), recomputed every step (dynamic-relaxation mass
-        scaling), so that
-        every grain has the same local frequency and a grain held by a few soft
+        The FIRE masses are scaled to the local stiffness, m_i = mass_factor
+        dt_max^2 max(sum_c k_n,c, k_floor), recomputed every step
+        (dynamic-relaxation mass scaling; Gershgorin then bounds omega_max dt_max
+        by sqrt(2 / mass_factor) = 1.9 < 2, the Verlet limit), so that every
+        grain has the same local frequency and a grain held by a few soft
         contacts moves as fast as a grain in a stiff cluster; the minimum, and
-        the equilibrium reached, do not depend on these masses. Returns
-        (converged, steps).
+        the equilibrium reached, do not depend on these masses.
+        ``on_chunk(steps, max_relative_force)`` is called every 20000 steps.
+        Returns (converged, steps).
         """
         n = self.n_grains
         state = np.array([0.1 * dt_max, 0.1, 0.0, dt_max, 0.0])
@@ -583,8 +586,9 @@ class Simulation:
         while total < max_steps:
             pi, pj, ps = self._pairs
             zero_ft = np.zeros((pi.shape[0], 3))
-            r = kernels.fire(max_steps - total, self._x, self._v, self._F, self._x_build,
-                             0.5 * self.skin, inv_m, k_floor, max_move, self._mobile,
+            chunk = min(max_steps - total, 20000)
+            r = kernels.fire(chunk, self._x, self._v, self._F, self._x_build,
+                             0.5 * self.skin, inv_m, k_floor, mass_factor, max_move, self._mobile,
                              self.masses, self.gravity, fscale_inv, tol, self.radii, pi, pj, ps,
                              self.box, zero_ft, self._fn, self._delta, self._estar, state,
                              self._du, zero, np.zeros((n, 3)), self._stats)
@@ -592,7 +596,11 @@ class Simulation:
             if r < 0:
                 self._rebuild()
                 continue
-            break
+            if self._converged(tol, fscale_inv):
+                break
+            if on_chunk is not None:
+                m = self._mobile
+                on_chunk(total, float((np.linalg.norm(self._F[m], axis=1) * fscale_inv[m]).max()))
         self._v[:] = 0.0
         self._ft[:] = 0.0
         self.fire_resets = int(state[4])
