@@ -16,7 +16,9 @@ Contact law of a pair (i, j), all SI (PHYSICS.md section 2):
   |F_t| <= mu F_n (the excess is dissipated);
 - dashpots on the relative velocity of the contact points, normal c_n and
   tangential c_t: constant coefficients (``damp_mode == 0``) or
-  c = xi * (tangent stiffness of the contact) (``damp_mode == 1``);
+  c = xi * (tangent stiffness of the contact) (``damp_mode == 1``); with
+  mu = 0 (frictionless, the linear model's "slip") there is no tangential
+  dashpot either;
 - torques: tau_i = -l_i n x F_j, tau_j = -l_j n x F_j (F_j the force on j).
 
 Energies: elastic (8/15) E* sqrt(R*) delta^{5/2} + |F_t|^2 / (2 k_t) per
@@ -180,6 +182,8 @@ def contact_forces(x, du, dth, v, w, radii, pi, pj, ps, box, ft, fn_out, delta_o
         else:
             cn = cn0
             ct = ct0
+        if mu == 0.0:
+            ct = 0.0  # frictionless: no tangential force of any kind
         g0 = 0.0
         g1 = 0.0
         g2 = 0.0

@@ -160,7 +160,7 @@ def test_periodic_image_sees_the_same_force():
 def test_energy_balance_with_damping(damping):
     """kinetic + elastic + dissipated is conserved through a damped oblique collision.
 
-    Frictionless (the dashpots act normal and tangential, with spin). Velocity
+    Frictionless (normal dashpot only; spin is free). Velocity
     Verlet with the dashpot work accounted over the displacement it drives is
     second order while the grains touch; the step in which the contact opens
     (where the Hertz force is not smooth and a constant dashpot jumps) adds a

@@ -60,6 +60,20 @@ def test_energy_drift_undamped_jammed_cluster(cluster, mu):
     assert sim.kinetic_energy() > 1e-6 * e0
 
 
+@pytest.mark.parametrize("damping", [DemDamping.proportional(2e-8),
+                                     DemDamping.contact(2e-8)])
+def test_energy_balance_damped_stick_cluster(cluster, damping):
+    """kinetic + elastic + dissipated (normal and tangential dashpots, with spins) = E0."""
+    sim = Simulation(cluster, mu=math.inf, gravity=np.zeros(3), damping=damping)
+    sim.dt = sim.dt / 4
+    _vibrate(sim, np.random.default_rng(5), 1e-4)
+    e0 = sim.total_energy()
+    k0 = sim.kinetic_energy()
+    sim.run(steps=10_000)
+    assert sim.dissipated_energy > 0.2 * k0  # the dashpots did work
+    assert abs(sim.total_energy() + sim.dissipated_energy - e0) / e0 < 1e-6
+
+
 def test_contact_damping_uses_mean_stiffness(cluster):
     sim = Simulation(cluster, mu=math.inf, gravity=np.zeros(3),
                      damping=DemDamping.contact(1e-7))
@@ -191,3 +205,41 @@ def test_history_survives_rebuilds_and_periodic_wrap():
     assert np.abs(sim.forces() - f0).max() < tol_n
     wrapped = sim.to_packing()
     assert (wrapped.positions[:, :] >= 0).all() and (wrapped.positions < L).all()
+
+
+@pytest.mark.parametrize("mu", [0.0, math.inf])
+def test_proportional_dashpots_are_xi_times_the_stiffness(mu):
+    """Dashpot response = xi x (stiffness response) of the same displacement (B = xi K).
+
+    On the shipped N = 14 packing: F(v) - F(0) against xi (F(+h v) - F(-h v)) / (2h),
+    forces and torques. They differ only by the prestress (geometric) term of the
+    stiffness, of relative size ~ delta / r, which the dashpots do not have.
+    """
+    from pathlib import Path
+
+    from granslepc import Packing
+    packing = Packing.load(Path(__file__).resolve().parents[2] / "data" / "packing_N14.h5")
+    xi = 1e-6
+    sim = Simulation(packing, mu=mu, damping=DemDamping.proportional(xi))
+    n = sim.n_grains
+    rng = np.random.default_rng(4)
+    v = rng.normal(size=(n, 3)) * 1e-9
+    w = rng.normal(size=(n, 3)) * 1e-9 / G.radius
+    v[sim.fixed] = 0.0
+    w[sim.fixed] = 0.0
+    base = np.concatenate([sim.forces(), sim.torques() / G.radius])
+    moving = sim.copy()
+    moving.velocities[:] = v
+    moving.angular_velocities[:] = w
+    moving.displace(np.zeros((n, 3)), np.zeros((n, 3)))
+    damp = np.concatenate([moving.forces(), moving.torques() / G.radius]) - base
+    h = 1e-3 * sim.contacts().overlap.min() / 1e-9
+    plus, minus = sim.copy(), sim.copy()
+    plus.displace(h * v, h * w)
+    minus.displace(-h * v, -h * w)
+    stiff = (np.concatenate([plus.forces(), plus.torques() / G.radius])
+             - np.concatenate([minus.forces(), minus.torques() / G.radius])) / (2 * h)
+    rel = np.linalg.norm(damp - xi * stiff) / np.linalg.norm(damp)
+    delta_over_r = sim.contacts().overlap.max() / (2 * G.radius)
+    assert np.linalg.norm(damp) > 0
+    assert rel < 5 * delta_over_r + 1e-7
