@@ -16,7 +16,9 @@ integrates the re-settling for ``--steps`` steps. Printed:
 - the baseline measured in the same process: one force evaluation of a plain
   vectorised numpy implementation of the same Hertz + tangential-spring forces
   over the same pair list (the "numpy alone" way), and the ratio;
-- peak RSS of the process (VmHWM) and its ratio to the N = 400 process;
+- peak RSS of the process (VmHWM) and its ratio to the N = 400 process, and
+  its rise above the level after imports and compilation (per grain: the DEM's
+  own memory, which must stay constant per grain, i.e. linear in N);
 - the wall time of ``generate_packing(400, seed=2026)`` (skipped with --no-generate).
 
 Goal (issue 3): >= 1e6 particle-steps/s at N = 4000 on this 2-core machine, and
@@ -104,6 +106,8 @@ def child(size: int, steps: int) -> dict:
     base = Packing.load(ROOT / "data" / "packing_N400.h5")
     k = max(1, round(math.sqrt(size / base.n_mobile)))
     packing = tiled(base, k)
+    Simulation(tiled(base, 1), mu=0.5).run(steps=2)  # imports and compilation, not counted
+    rss0 = _vmhwm_mb()
     # dense: the settled packing itself, every contact active, with small velocities
     dense = Simulation(packing, mu=0.5, damping=DemDamping.constant(1e-2))
     dense.velocities[~packing.fixed] = 1e-4
@@ -137,7 +141,7 @@ def child(size: int, steps: int) -> dict:
             "pairs": int(sim._pairs[0].shape[0]), "contacts": len(sim.contacts()),
             "run_s": t_run, "rate": n * steps / t_run, "numpy_rate": n / t_np,
             "dense_rate": n * steps / t_dense, "dense_contacts": len(dense.contacts()),
-            "peak_rss_mb": _vmhwm_mb()}
+            "peak_rss_mb": _vmhwm_mb(), "rss_rise_mb": _vmhwm_mb() - rss0}
 
 
 def main(sizes=(400, 4000), steps=2000, generate=True) -> list[dict]:
@@ -149,12 +153,13 @@ def main(sizes=(400, 4000), steps=2000, generate=True) -> list[dict]:
     base_rss = results[0]["peak_rss_mb"]
     print(f"{'grains':>7} {'mobile':>7} {'contacts':>8} {'steps':>6} {'settling':>10} "
           f"{'dense':>10} {'numpy':>10} {'dense/numpy':>11} {'peak RSS MB':>12} "
-          f"{'RSS ratio':>9}   (rates in particle-steps/s)")
+          f"{'RSS ratio':>9} {'rise MB':>8} {'kB/grain':>8}   (rates in particle-steps/s)")
     for r in results:
         print(f"{r['n_grains']:7d} {r['n_mobile']:7d} {r['dense_contacts']:8d} {r['steps']:6d} "
               f"{r['rate']:10.3g} {r['dense_rate']:10.3g} {r['numpy_rate']:10.3g} "
               f"{r['dense_rate'] / r['numpy_rate']:11.1f} {r['peak_rss_mb']:12.1f} "
-              f"{r['peak_rss_mb'] / base_rss:9.2f}")
+              f"{r['peak_rss_mb'] / base_rss:9.2f} {r['rss_rise_mb']:8.2f} "
+              f"{1024 * r['rss_rise_mb'] / r['n_grains']:8.2f}")
     if len(results) > 1:
         a, b = results[0], results[-1]
         print(f"grains ratio {b['n_grains'] / a['n_grains']:.2f}, time per step ratio "
