@@ -254,13 +254,15 @@ def contact_forces(x, du, dth, v, w, radii, pi, pj, ps, box, ft, fn_out, delta_o
 
 @nb.njit(cache=True)
 def advance(nsteps, dt, x, v, w, F, T, x_build, half_skin, inv_m, inv_I, mobile, masses,
-            gravity, wall_du, radii, pi, pj, ps, box, ft, fn_out, delta_out, estar, gstar, mu,
-            damp_mode, cn0, ct0, du, dth, Fd, Td, stats, energy):
+            gravity, wall_du, wall_ref, wall_targets, rigid, radii, pi, pj, ps, box, ft, fn_out,
+            delta_out, estar, gstar, mu, damp_mode, cn0, ct0, du, dth, Fd, Td, stats, energy):
     """Velocity-Verlet steps; stops early when a grain moved more than the half skin.
 
     ``F``/``T`` hold the total forces/torques of the current state on entry and
-    on exit. Fixed grains move by ``wall_du`` per step (velocity wall_du / dt)
-    and do not rotate. The dashpots act on the half-step velocities.
+    on exit. Fixed grains move by ``wall_du`` per step, or, if ``rigid``, to
+    ``wall_ref + wall_targets[k]`` at step k (all walls together); their velocity
+    is the step's displacement over dt and they do not rotate. The dashpots act
+    on the half-step velocities.
     ``energy[0]`` accumulates the dissipated energy: Coulomb slip, and the work
     of the dashpot forces of step k over the displacement they drive,
     x_{k+1/2} -> x_{k+3/2}, i.e. -dt sum_i (Fd_i . v_i + Td_i . w_i) with the
@@ -272,7 +274,7 @@ def advance(nsteps, dt, x, v, w, F, T, x_build, half_skin, inv_m, inv_I, mobile,
     hdt = 0.5 * dt
     h2 = half_skin * half_skin
     done = 0
-    for _ in range(nsteps):
+    for step in range(nsteps):
         for i in range(n):
             if mobile[i]:
                 for a in range(3):
@@ -281,6 +283,14 @@ def advance(nsteps, dt, x, v, w, F, T, x_build, half_skin, inv_m, inv_I, mobile,
                     du[i, a] = v[i, a] * dt
                     dth[i, a] = w[i, a] * dt
                     x[i, a] += du[i, a]
+            elif rigid:
+                for a in range(3):
+                    xn = wall_ref[i, a] + wall_targets[step, a]
+                    du[i, a] = xn - x[i, a]
+                    dth[i, a] = 0.0
+                    v[i, a] = du[i, a] / dt
+                    w[i, a] = 0.0
+                    x[i, a] = xn
             else:
                 for a in range(3):
                     du[i, a] = wall_du[i, a]

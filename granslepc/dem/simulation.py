@@ -209,6 +209,8 @@ class Simulation:
         self._du = np.zeros((n, 3))
         self._dth = np.zeros((n, 3))
         self._wall_du = np.zeros((n, 3))
+        self._wall_ref = np.zeros((n, 3))
+        self._no_targets = np.zeros((0, 3))
         self._stats = np.zeros(4)
         self._energy = np.zeros(2)
         self._Fd = np.zeros((n, 3))
@@ -368,9 +370,16 @@ class Simulation:
             return
         if not callable(displacement):
             raise InputError("move_fixed needs a callable displacement(t) or None")
-        d0 = np.broadcast_to(np.asarray(displacement(self.time), dtype=float),
-                             (int(self.fixed.sum()), 3))
-        self._wall_motion = (displacement, self._x[self.fixed].copy() - d0)
+        first = np.asarray(displacement(self.time), dtype=float)
+        nf = int(self.fixed.sum())
+        if first.shape not in ((3,), (nf, 3)):
+            raise InputError(f"displacement(t) must have shape (3,) or ({nf}, 3), "
+                             f"got {first.shape}")
+        rigid = first.shape == (3,)
+        ref = self._x[self.fixed] - np.broadcast_to(first, (nf, 3))
+        self._wall_ref = np.zeros((self.n_grains, 3))
+        self._wall_ref[self.fixed] = ref
+        self._wall_motion = (displacement, ref, rigid)
 
     def step(self) -> None:
         """Advance by one time step."""
@@ -400,13 +409,20 @@ class Simulation:
             chunk = remaining
             if callback is not None:
                 chunk = min(chunk, next_callback)
+            targets, rigid = self._no_targets, False
             if self._wall_motion is not None:
-                chunk = 1
-                func, ref = self._wall_motion
-                target = ref + np.broadcast_to(np.asarray(func(self.time + self.dt), dtype=float),
-                                               ref.shape)
-                self._wall_du[self.fixed] = target - self._x[self.fixed]
-            done = self._advance(chunk)
+                func, ref, rigid = self._wall_motion
+                if rigid:
+                    # all walls together: the targets of a block of steps at once
+                    chunk = min(chunk, 512)
+                    t0 = self.time
+                    targets = np.array([func(t0 + k * self.dt) for k in range(1, chunk + 1)],
+                                       dtype=float).reshape(chunk, 3)
+                else:
+                    chunk = 1
+                    target = ref + np.asarray(func(self.time + self.dt), dtype=float)
+                    self._wall_du[self.fixed] = target - self._x[self.fixed]
+            done = self._advance(chunk, targets, rigid)
             if self._wall_motion is not None:
                 self._wall_du[:] = 0.0
             remaining -= done
@@ -417,14 +433,15 @@ class Simulation:
                 callback(self)
                 next_callback = every
 
-    def _advance(self, nsteps):
+    def _advance(self, nsteps, targets, rigid):
         pi, pj, ps = self._pairs
         done = kernels.advance(
             nsteps, self.dt, self._x, self._v, self._w, self._F, self._T, self._x_build,
             0.5 * self.skin, self._inv_m, self._inv_I, self._mobile, self.masses, self.gravity,
-            self._wall_du, self.radii, pi, pj, ps, self.box, self._ft, self._fn, self._delta,
-            self._estar, self._gstar, self.mu, self._damp_mode, self._cn, self._ct, self._du,
-            self._dth, self._Fd, self._Td, self._stats, self._energy)
+            self._wall_du, self._wall_ref, targets, rigid, self.radii, pi, pj, ps, self.box,
+            self._ft, self._fn, self._delta, self._estar, self._gstar, self.mu, self._damp_mode,
+            self._cn, self._ct, self._du, self._dth, self._Fd, self._Td, self._stats,
+            self._energy)
         self.n_steps += done
         return done
 

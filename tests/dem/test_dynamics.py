@@ -126,8 +126,17 @@ def test_moving_wall_is_followed_and_pushes():
     np.testing.assert_allclose(sim.wall_force(), [0, 0, -m * 9.8], rtol=1e-9, atol=1e-15)
     amplitude = 1e-2 * delta
     period = 200 * sim.dt
-    sim.move_fixed(lambda t: np.array([0.0, 0.0, amplitude * math.sin(2 * math.pi * t / period)]))
+    def wall(t):
+        return np.array([0.0, 0.0, amplitude * math.sin(2 * math.pi * t / period)])
+
+    per_grain = sim.copy()
+    sim.move_fixed(wall)
+    per_grain.move_fixed(lambda t: wall(t)[None, :])  # (n_fixed, 3): the step-by-step path
     sim.run(steps=50)
+    per_grain.run(steps=50)
+    np.testing.assert_allclose(per_grain.positions, sim.positions, rtol=0, atol=1e-15 * R)
+    np.testing.assert_allclose(per_grain.forces(), sim.forces(), rtol=0,
+                               atol=1e-6 * m * 9.8)
     np.testing.assert_allclose(sim.positions[0, 2] - 1e-3,
                                amplitude * math.sin(2 * math.pi * sim.time / period),
                                rtol=0, atol=1e-12 * amplitude + 1e-18)
@@ -139,6 +148,8 @@ def test_moving_wall_is_followed_and_pushes():
     assert sim.positions[0, 2] == z
     with pytest.raises(InputError):
         sim.move_fixed(3.0)
+    with pytest.raises(InputError, match="shape"):
+        sim.move_fixed(lambda t: np.zeros(2))
     with pytest.raises(InputError):
         sim.run(steps=1, until=1.0)
 
