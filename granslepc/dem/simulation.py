@@ -224,6 +224,9 @@ class Simulation:
         self._evaluate(np.zeros((n, 3)), np.zeros((n, 3)))
         self.n_steps = 0
         self._t0 = 0.0
+        self._k = 0
+        self._dt = 1.0
+        self._warned_dt = False
         self._wall_motion = None
         if dt is None:
             self.dt = self.stable_dt()
@@ -303,7 +306,19 @@ class Simulation:
     @property
     def time(self) -> float:
         """Simulated time in s."""
-        return self._t0 + self.n_steps * self.dt
+        return self._t0 + self._k * self._dt
+
+    @property
+    def dt(self) -> float:
+        """Time step in s (settable; the time already simulated is kept)."""
+        return self._dt
+
+    @dt.setter
+    def dt(self, value: float) -> None:
+        value = _check_number("dt", value, positive=True)
+        self._t0 = self.time
+        self._k = 0
+        self._dt = value
 
     @property
     def n_grains(self) -> int:
@@ -429,9 +444,21 @@ class Simulation:
             next_callback -= done
             if self._far():
                 self._rebuild()
+                self._check_dt()
             if callback is not None and next_callback == 0:
                 callback(self)
                 next_callback = every
+
+    def _check_dt(self):
+        """Warn (once) when the contacts have stiffened beyond the stability bound of dt."""
+        if self._warned_dt:
+            return
+        bound = self.stable_dt() / self.dt_safety
+        if self.dt > bound:
+            self._warned_dt = True
+            log.warning("dt = %.3g s now exceeds the velocity-Verlet stability bound %.3g s "
+                        "of the current contacts (t = %.3g s); consider a smaller dt",
+                        self.dt, bound, self.time)
 
     def _advance(self, nsteps, targets, rigid):
         pi, pj, ps = self._pairs
@@ -443,6 +470,7 @@ class Simulation:
             self._cn, self._ct, self._du, self._dth, self._Fd, self._Td, self._stats,
             self._energy)
         self.n_steps += done
+        self._k += done
         return done
 
     def displace(self, du, dtheta) -> None:

@@ -143,6 +143,11 @@ def test_moving_wall_is_followed_and_pushes():
     assert sim.positions[1, 2] > 3e-3 - delta
     assert sim.wall_work != 0.0
     sim.move_fixed(None)
+    t = sim.time
+    sim.dt = sim.dt / 2  # changing the step keeps the time simulated so far
+    assert sim.time == t
+    sim.run(steps=2)
+    assert abs(sim.time - (t + 2 * sim.dt)) <= 4 * np.finfo(float).eps * sim.time
     z = sim.positions[0, 2]
     sim.run(steps=10)
     assert sim.positions[0, 2] == z
