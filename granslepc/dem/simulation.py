@@ -17,9 +17,23 @@ tangent stiffnesses k_n = 2 E* a, k_t = 8 G* a; the damping rate likewise by
 gamma = 7 max_i sum_c (c_n,c + c_t,c) / m_i, zeta = gamma / (2 omega_max).
 The automatic step is ``dt_safety`` (default 0.5) times this bound, evaluated
 for the current contacts and, so that new contacts stay resolved, for a
-reference overlap (the Hertz overlap carrying ten grain weights). The dashpots
-are explicit: at large xi the step shrinks like 1/(xi omega_max^2); there is
-no implicit treatment (use the frequency-domain linear model there).
+reference of six contacts at the Hertz overlap carrying ten grain weights. The
+dashpots are explicit: at large xi the step shrinks like 1/(xi omega_max^2)
+(at the paper's xi = 0.8 ms, ~0.2 ns for its grains); there is no implicit
+treatment (use the frequency-domain linear model there). The bound is checked
+again at every neighbour-list rebuild (a warning if the contacts outgrew dt).
+
+Energies
+--------
+kinetic (mobile grains, with rotations) + elastic (Hertz and tangential springs)
++ gravitational, plus the dissipated energy (dashpot work and Coulomb slip) and
+the work of moving walls, are bookkept so that their balance can be tested:
+second order in dt with dashpots while contacts persist; the incremental
+tangential law itself is conservative only to higher order in the vibration
+amplitude (see :mod:`granslepc.dem.kernels`).
+
+Frictionless is mu = 0: no tangential force of any kind (springs or dashpots),
+the linear model's "slip"; mu = inf is perfect stick, its "stick".
 """
 
 from __future__ import annotations
