@@ -31,8 +31,8 @@ def test_head_on_hertz_collision(v0):
     m = G.mass()
     mstar, rstar, estar = m / 2, R / 2, G.effective_young
     dmax = (15 * mstar * v0**2 / (16 * estar * math.sqrt(rstar))) ** 0.4
-    tc = 2.868 * (mstar**2 / (rstar * estar**2 * v0)) ** 0.2
-    gap = 1e-3 * dmax
+    tc = 2.868 * (mstar**2 / (rstar * estar**2 * v0)) ** 0.2  # 2.86827 exactly
+    gap = 0.05 * dmax  # some 30 steps of approach before the contact
     sim = Simulation(pair([4e-3, 5e-3, 5e-3], [4e-3 + 2 * R + gap, 5e-3, 5e-3]), mu=math.inf,
                      dt=tc / 2000)
     sim.velocities[0, 0], sim.velocities[1, 0] = v0 / 2, -v0 / 2
@@ -45,7 +45,7 @@ def test_head_on_hertz_collision(v0):
     sim.run(until=gap / v0 + 1.2 * tc, callback=record)
     t, d = np.array(times), np.array(overlaps)
     on = np.flatnonzero(d > 0)
-    assert on.size and on[-1] < d.size - 1, "the grains must separate again"
+    assert on.size and on[0] > 0 and on[-1] < d.size - 1, "the grains must touch, then separate"
     # contact start and end by linear interpolation of the overlap
     a, b = on[0], on[-1]
     t_in = t[a - 1] + (t[a] - t[a - 1]) * (-d[a - 1]) / (d[a] - d[a - 1])
