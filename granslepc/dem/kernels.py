@@ -254,15 +254,20 @@ def contact_forces(x, du, dth, v, w, radii, pi, pj, ps, box, ft, fn_out, delta_o
 
 @nb.njit(cache=True)
 def advance(nsteps, dt, x, v, w, F, T, x_build, half_skin, inv_m, inv_I, mobile, masses,
-            gravity, wall_du, wall_ref, wall_targets, rigid, radii, pi, pj, ps, box, ft, fn_out,
-            delta_out, estar, gstar, mu, damp_mode, cn0, ct0, du, dth, Fd, Td, stats, energy):
+            gravity, wall_du, wall_v, wall_ref, wall_targets, rigid, radii, pi, pj, ps, box, ft,
+            fn_out, delta_out, estar, gstar, mu, damp_mode, cn0, ct0, du, dth, vp, wp, Fd, Td,
+            stats, energy):
     """Velocity-Verlet steps; stops early when a grain moved more than the half skin.
 
     ``F``/``T`` hold the total forces/torques of the current state on entry and
-    on exit. Fixed grains move by ``wall_du`` per step, or, if ``rigid``, to
-    ``wall_ref + wall_targets[k]`` at step k (all walls together); their velocity
-    is the step's displacement over dt and they do not rotate. The dashpots act
-    on the half-step velocities.
+    on exit. Fixed grains move by ``wall_du`` per step with velocity ``wall_v``,
+    or, if ``rigid``, to ``wall_ref + wall_targets[k + 1]`` at step k (all walls
+    together; ``wall_targets`` (nsteps + 2, 3) holds the wall displacement at the
+    times t, t + dt, ..., t + (nsteps + 1) dt) with the central-difference
+    velocity; they do not rotate. The dashpots act on the velocities at the end
+    of the step, predicted as v(t) + dt a(t) (``vp``, ``wp``) so that the
+    damping force is second-order accurate (the half-step velocity would put it
+    dt/2 late, a first-order phase error of the damped response).
     ``energy[0]`` accumulates the dissipated energy: Coulomb slip, and the work
     of the dashpot forces of step k over the displacement they drive,
     x_{k+1/2} -> x_{k+3/2}, i.e. -dt sum_i (Fd_i . v_i + Td_i . w_i) with the
@@ -278,27 +283,35 @@ def advance(nsteps, dt, x, v, w, F, T, x_build, half_skin, inv_m, inv_I, mobile,
         for i in range(n):
             if mobile[i]:
                 for a in range(3):
-                    v[i, a] += hdt * F[i, a] * inv_m[i]
-                    w[i, a] += hdt * T[i, a] * inv_I[i]
+                    ha = hdt * F[i, a] * inv_m[i]
+                    hb = hdt * T[i, a] * inv_I[i]
+                    v[i, a] += ha
+                    w[i, a] += hb
+                    vp[i, a] = v[i, a] + ha
+                    wp[i, a] = w[i, a] + hb
                     du[i, a] = v[i, a] * dt
                     dth[i, a] = w[i, a] * dt
                     x[i, a] += du[i, a]
             elif rigid:
                 for a in range(3):
-                    xn = wall_ref[i, a] + wall_targets[step, a]
+                    xn = wall_ref[i, a] + wall_targets[step + 1, a]
                     du[i, a] = xn - x[i, a]
                     dth[i, a] = 0.0
-                    v[i, a] = du[i, a] / dt
+                    v[i, a] = (wall_targets[step + 2, a] - wall_targets[step, a]) / (2.0 * dt)
+                    vp[i, a] = v[i, a]
                     w[i, a] = 0.0
+                    wp[i, a] = 0.0
                     x[i, a] = xn
             else:
                 for a in range(3):
                     du[i, a] = wall_du[i, a]
                     dth[i, a] = 0.0
-                    v[i, a] = wall_du[i, a] / dt
+                    v[i, a] = wall_v[i, a]
+                    vp[i, a] = wall_v[i, a]
                     w[i, a] = 0.0
+                    wp[i, a] = 0.0
                     x[i, a] += du[i, a]
-        contact_forces(x, du, dth, v, w, radii, pi, pj, ps, box, ft, fn_out, delta_out,
+        contact_forces(x, du, dth, vp, wp, radii, pi, pj, ps, box, ft, fn_out, delta_out,
                        estar, gstar, mu, damp_mode, cn0, ct0, F, T, Fd, Td, stats)
         energy[0] += stats[SLIP]
         damped = cn0 != 0.0 or ct0 != 0.0

@@ -223,6 +223,9 @@ class Simulation:
         self._du = np.zeros((n, 3))
         self._dth = np.zeros((n, 3))
         self._wall_du = np.zeros((n, 3))
+        self._wall_v = np.zeros((n, 3))
+        self._vp = np.zeros((n, 3))
+        self._wp = np.zeros((n, 3))
         self._wall_ref = np.zeros((n, 3))
         self._no_targets = np.zeros((0, 3))
         self._stats = np.zeros(4)
@@ -392,7 +395,10 @@ class Simulation:
             ``displacement(t)`` returns the displacement in m of the fixed grains
             from where they are now, at time ``t`` (s): shape (3,) (all walls
             together) or (n_fixed, 3). The walls do not rotate; their velocity
-            during a step is the step's displacement over dt. None stops them.
+            (for the dashpots) is the central difference of the displacement
+            over two steps. A rigid motion (shape (3,)) is integrated in blocks
+            of steps in the compiled loop; per-grain motions step by step.
+            None stops them.
         """
         if displacement is None:
             self._wall_motion = None
@@ -441,19 +447,21 @@ class Simulation:
             targets, rigid = self._no_targets, False
             if self._wall_motion is not None:
                 func, ref, rigid = self._wall_motion
+                t0, dt = self.time, self.dt
                 if rigid:
-                    # all walls together: the targets of a block of steps at once
+                    # all walls together: the displacements of a block of steps at once
                     chunk = min(chunk, 512)
-                    t0 = self.time
-                    targets = np.array([func(t0 + k * self.dt) for k in range(1, chunk + 1)],
-                                       dtype=float).reshape(chunk, 3)
+                    targets = np.array([func(t0 + k * dt) for k in range(chunk + 2)],
+                                       dtype=float).reshape(chunk + 2, 3)
                 else:
                     chunk = 1
-                    target = ref + np.asarray(func(self.time + self.dt), dtype=float)
-                    self._wall_du[self.fixed] = target - self._x[self.fixed]
+                    d = [np.asarray(func(t0 + k * dt), dtype=float) for k in range(3)]
+                    self._wall_du[self.fixed] = ref + d[1] - self._x[self.fixed]
+                    self._wall_v[self.fixed] = (d[2] - d[0]) / (2.0 * dt)
             done = self._advance(chunk, targets, rigid)
             if self._wall_motion is not None:
                 self._wall_du[:] = 0.0
+                self._wall_v[:] = 0.0
             remaining -= done
             next_callback -= done
             if self._far():
@@ -479,10 +487,10 @@ class Simulation:
         done = kernels.advance(
             nsteps, self.dt, self._x, self._v, self._w, self._F, self._T, self._x_build,
             0.5 * self.skin, self._inv_m, self._inv_I, self._mobile, self.masses, self.gravity,
-            self._wall_du, self._wall_ref, targets, rigid, self.radii, pi, pj, ps, self.box,
-            self._ft, self._fn, self._delta, self._estar, self._gstar, self.mu, self._damp_mode,
-            self._cn, self._ct, self._du, self._dth, self._Fd, self._Td, self._stats,
-            self._energy)
+            self._wall_du, self._wall_v, self._wall_ref, targets, rigid, self.radii, pi, pj, ps,
+            self.box, self._ft, self._fn, self._delta, self._estar, self._gstar, self.mu,
+            self._damp_mode, self._cn, self._ct, self._du, self._dth, self._vp, self._wp,
+            self._Fd, self._Td, self._stats, self._energy)
         self.n_steps += done
         self._k += done
         return done

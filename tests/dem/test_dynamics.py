@@ -259,3 +259,42 @@ def test_proportional_dashpots_are_xi_times_the_stiffness(mu):
     delta_over_r = sim.contacts().overlap.max() / (2 * G.radius)
     assert np.linalg.norm(damp) > 0
     assert rel < 5 * delta_over_r + 1e-7
+
+
+@pytest.mark.parametrize("ratio", [0.8, 1.0, 1.5])
+def test_shaken_grain_on_the_wall_matches_the_exact_effective_mass(ratio):
+    """PHYSICS.md 7.1: one grain on the driven wall, proportional dashpots.
+
+    The wall moves W cos(omega t) (W = 1e-3 of the static overlap); after the
+    transients the grain's displacement, locked in over five periods, gives
+    M~/m = u/W = k (1 - i omega xi) / (k (1 - i omega xi) - m omega^2) with k the
+    Hertz tangent stiffness at F_n = m g. Velocity Verlet with the predicted
+    end-of-step velocity in the dashpots is second order: error < (omega dt)^2,
+    plus the Hertz nonlinearity of the first harmonic, O((W / delta)^2).
+    """
+    R, m, E = G.radius, G.mass(), G.effective_young
+    delta = (m * 9.8 / (4 / 3 * E * math.sqrt(R / 2))) ** (2 / 3)
+    k = 2 * E * math.sqrt(R / 2 * delta)
+    w0 = math.sqrt(k / m)
+    zeta = 0.3
+    xi = 2 * zeta / w0
+    omega = ratio * w0
+    period = 2 * math.pi / omega
+    steps_per_period = 400
+    from granslepc import Packing
+    p = Packing(positions=[[3e-3, 3e-3, 1e-3], [3e-3, 3e-3, 3e-3 - delta]], radii=[R, R],
+                fixed=[True, False], box=[6e-3, 6e-3, 1e-2], periodic=np.array([True, True, False]))
+    sim = Simulation(p, mu=math.inf, damping=DemDamping.proportional(xi),
+                     dt=period / steps_per_period)
+    amplitude = 1e-3 * delta
+    z0 = sim.positions[1, 2]
+    sim.move_fixed(lambda t: np.array([0.0, 0.0, amplitude * math.cos(omega * t)]))
+    transient = int(math.ceil(25 / (zeta * w0) / period))  # e^-25 of the free response left
+    sim.run(steps=transient * steps_per_period)
+    u, t = [], []
+    sim.run(steps=5 * steps_per_period,
+            callback=lambda s: (u.append(s.positions[1, 2] - z0), t.append(s.time)))
+    u, t = np.array(u), np.array(t)
+    response = 2 * np.mean(u * np.cos(omega * t)) + 2j * np.mean(u * np.sin(omega * t))
+    exact = k * (1 - 1j * omega * xi) / (k * (1 - 1j * omega * xi) - m * omega**2)
+    assert abs(response / amplitude / exact - 1) < (omega * sim.dt) ** 2 + 1e-5
