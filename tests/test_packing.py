@@ -196,3 +196,18 @@ def test_load_error_raised_on_every_rank(comm, tmp_path_factory):
     path = comm.bcast(path)
     with pytest.raises(PackingFileError):
         Packing.load(path, comm=comm)
+
+
+@pytest.mark.mpi
+def test_any_error_of_rank_0_is_raised_on_every_rank(comm):
+    """Not only granslepc's own errors: any exception of the reading rank reaches all ranks."""
+    from granslepc.io.packing_file import on_root
+
+    def work():
+        if comm.rank == 0:
+            raise KeyError("unexpected")
+        return "never run on the other ranks"
+
+    with pytest.raises(KeyError, match="unexpected"):
+        on_root(comm, work)
+    assert on_root(comm, lambda: comm.rank) == 0  # rank 0's result everywhere

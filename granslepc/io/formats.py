@@ -49,6 +49,7 @@ from ..errors import InputError, PackingFileError
 from ..grains import Grains
 from ..packing import Packing
 from .packing_file import atomic_path
+from .packing_file import on_root as _on_root
 
 __all__ = ["read_lammps_data", "read_lammps_dump", "read_extxyz", "write_extxyz", "write_vtp",
            "read_packing", "write_packing", "READ_FORMATS", "WRITE_FORMATS", "format_of"]
@@ -175,25 +176,6 @@ def _check_format(fmt, formats):
     if fmt not in formats:
         raise InputError(f"unknown packing file format {fmt!r}; known: {', '.join(formats)}")
     return fmt
-
-
-def _on_root(comm, work):
-    """Run ``work()`` on rank 0 of ``comm`` and broadcast its result or its error.
-
-    Collective on comm.
-    """
-    if comm is None or comm.size == 1:
-        return work()
-    result = error = None
-    if comm.rank == 0:
-        try:
-            result = work()
-        except Exception as exc:  # every rank must learn of it, or the others hang
-            error = exc
-    result, error = comm.bcast((result, error), root=0)
-    if error is not None:
-        raise error
-    return result
 
 
 # =============================================================================

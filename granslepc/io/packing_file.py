@@ -31,10 +31,10 @@ from pathlib import Path
 import numpy as np
 
 from .._version import __version__
-from ..errors import GranslepcError, InputError, PackingFileError
+from ..errors import InputError, PackingFileError
 from ..grains import Grains
 
-__all__ = ["SCHEMA_VERSION", "FORMAT", "save_packing", "load_packing", "atomic_path"]
+__all__ = ["SCHEMA_VERSION", "FORMAT", "save_packing", "load_packing", "atomic_path", "on_root"]
 
 SCHEMA_VERSION = 1
 FORMAT = "granslepc-packing"
@@ -149,21 +149,31 @@ def _plain(v):
     return v
 
 
+def on_root(comm, work):
+    """Run ``work()`` on rank 0 of ``comm`` and broadcast its result or its error.
+
+    Any exception of rank 0 (not only granslepc's own) is broadcast and raised
+    on every rank, so that no rank is left waiting in the broadcast.
+    Collective on comm.
+    """
+    if comm is None or comm.size == 1:
+        return work()
+    result = error = None
+    if comm.rank == 0:
+        try:
+            result = work()
+        except Exception as exc:  # every rank must learn of it, or the others hang
+            error = exc
+    result, error = comm.bcast((result, error), root=0)
+    if error is not None:
+        raise error
+    return result
+
+
 def load_packing(path, comm=None):
     """Read a packing file; with an mpi4py ``comm``, rank 0 reads and broadcasts.
 
     Errors are broadcast too, so every rank raises the same exception.
     Collective on comm.
     """
-    if comm is None or comm.size == 1:
-        return _read(path)
-    result = None
-    if comm.rank == 0:
-        try:
-            result = _read(path)
-        except GranslepcError as exc:
-            result = exc
-    result = comm.bcast(result, root=0)
-    if isinstance(result, BaseException):
-        raise result
-    return result
+    return on_root(comm, lambda: _read(path))
