@@ -197,7 +197,10 @@ def test_contact_damping_does_not_commute_but_shares_sparsity(stick_model):
     # each contact's dashpot is xi mean(k): B / xi_r has k_n = mean(k_n) = 1 stiffness unit
     kn, kt = stick_model.mean_contact_stiffness
     assert kn == pytest.approx(stick_model.stiffness_unit, rel=4 * EPS)
-    assert 0.5 < kt / kn < 1.0  # kt/kn = 2(1-nu)/(2-nu) = 0.889 on average
+    # one material: every contact has k_t / k_n = 8 G* / (2 E*) = 2(1-nu)/(2-nu) (0.889),
+    # so the means do too, to the rounding of two pairwise sums (~log2(n) eps each)
+    nu = stick_model.network.grains.poisson_ratio
+    assert kt / kn == pytest.approx(2 * (1 - nu) / (2 - nu), rel=64 * EPS)
 
 
 def test_with_xi_shares_k_and_c(stick_model):
