@@ -4,8 +4,8 @@
     python benchmarks/bench_modes.py --large    # also the synthetic N ~ 1e4 packing
 
 1. All modes of N = 400 frictionless (n = 1200, rattlers kept): granslepc's dense
-   path vs scipy.linalg.eig on the companion linearization (vectors included), on
-   the reduced and on the badly scaled SI matrices.
+   path vs scipy.linalg.eig on the (real, lambda-form) companion pencil, vectors
+   included, on the reduced and on the badly scaled SI matrices.
 2. 50 modes nearest a target: granslepc's PEP vs scipy.sparse.linalg.eigs (ARPACK,
    shift-invert with splu) on the linearization, same tolerance.
 3. Time and max backward error per PEP type at tol 1e-6 ... 1e-12.
@@ -29,7 +29,10 @@ DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
 
 
 def companion(M, B, K):
-    """L(w) = w E - A with A = [[-iB, K], [I, 0]], E = diag(M, I); v = [w x, x]."""
+    """omega-form companion pencil w E - A.
+
+    A = [[-iB, K], [I, 0]], E = diag(M, I); v = [w x, x].
+    """
     n = M.shape[0]
     eye = sp.eye(n, format="csr")
     A = sp.bmat([[-1j * B, K], [eye, None]], format="csc")
@@ -37,14 +40,25 @@ def companion(M, B, K):
     return A, E
 
 
-def eta_of(problem, w, V):
+def companion_real(M, B, K):
+    """lambda-form companion pencil (real): A = [[0, I], [-K, -B]], E = diag(I, M);
+    omega = i lambda, v = [x, lambda x]."""
+    n = M.shape[0]
+    eye = sp.eye(n, format="csr")
+    A = sp.bmat([[None, eye], [-K, -B]], format="csc")
+    E = sp.bmat([[eye, None], [None, M]], format="csc")
+    return A, E
+
+
+def eta_of(problem, w, V, block="bottom"):
     n = problem.n
-    X = V[n:] / np.linalg.norm(V[n:], axis=0)
+    Xb = V[n:] if block == "bottom" else V[:n]
+    X = Xb / np.linalg.norm(Xb, axis=0)
     return backward_errors(problem, w, X)
 
 
 def bench_dense(model):
-    print("== all modes, N = 400 frictionless (n = %d)" % model.n_dof)
+    print(f"== all modes, N = 400 frictionless (n = {model.n_dof})")
     red = QuadraticEigenproblem.from_model(model)
     M, B, K = red.to_scipy()
     mu, su = model.mass_unit, model.stiffness_unit
@@ -55,15 +69,18 @@ def bench_dense(model):
         t = time.perf_counter()
         ms = solve_modes(prob, method="dense")
         t_gs = time.perf_counter() - t
-        A, E = companion(Mx, Bx, Kx)
+        # baseline: scipy.linalg.eig (LAPACK dggev, QZ) on the real companion pencil of
+        # the lambda-form; the complex omega-form pencil (zggev) takes over 10 min here
+        A, E = companion_real(Mx, Bx, Kx)
         t = time.perf_counter()
-        w, V = sla.eig(A.toarray(), E.toarray())
+        lam, V = sla.eig(A.toarray(), E.toarray())
         t_sp = time.perf_counter() - t
-        ok = np.isfinite(w)
-        eta_sp = eta_of(prob, w[ok], V[:, ok])
+        ok = np.isfinite(lam)
+        eta_sp = eta_of(prob, 1j * lam[ok], V[:, ok], block="top")
         print(f"  {name:18s} granslepc {t_gs:7.2f} s  max eta {ms.backward_error.max():.1e}"
               f" | scipy.linalg.eig {t_sp:7.2f} s  max eta {eta_sp.max():.1e}"
-              f" | time ratio {t_gs / t_sp:.2f}, eta ratio {eta_sp.max() / ms.backward_error.max():.0f}")
+              f" | time ratio {t_gs / t_sp:.2f}, "
+              f"eta ratio {eta_sp.max() / ms.backward_error.max():.0f}")
 
 
 def bench_target(model, label, nev=50, tol=1e-10):
@@ -90,7 +107,8 @@ def bench_target(model, label, nev=50, tol=1e-10):
 
 def bench_types(prob, target, nev=50):
     print(f"== PEP types, {nev} modes nearest {target.real:.3g}: time (s) / max backward error")
-    print("  type      " + "".join(f"  tol {tol:.0e}      " for tol in (1e-6, 1e-8, 1e-10, 1e-12)))
+    tols = (1e-6, 1e-8, 1e-10, 1e-12)
+    print("  type      " + "".join(f"  tol {tol:.0e}      " for tol in tols))
     for ptype in PEP_TYPES:
         tgt = -1j * abs(target) if ptype == "stoar" else target
         row = f"  {ptype:9s}"
@@ -100,7 +118,8 @@ def bench_types(prob, target, nev=50):
                 ms = solve_modes(prob, nev=nev if ptype != "jd" else 10,
                                  target=tgt * prob.frequency_unit, method="pep", tol=tol,
                                  on_inaccurate="flag",
-                                 solver_parameters={"pep_type": ptype, "pep_max_it": 3000})
+                                 solver_parameters={"pep_type": ptype,
+                                                    "pep_max_it": 300 if ptype == "jd" else 3000})
                 row += f"  {time.perf_counter() - t:6.2f} / {ms.backward_error.max():.0e}"
             except granslepc.GranslepcError as exc:
                 row += f"  failed ({type(exc).__name__})"

@@ -33,7 +33,7 @@ def test_inputs_agree(kind):
         args = [M, B, K]
     p = QuadraticEigenproblem.from_matrices(*args, frequency_unit=2.0)
     Ms, Bs, Ks = p.to_scipy()
-    for X, Y in zip((Ms, Bs, Ks), (M, B, K)):
+    for X, Y in zip((Ms, Bs, Ks), (M, B, K), strict=True):
         assert abs(X - Y).max() == 0
     assert p.frequency_unit == 2.0 and p.xi is None and p.n == 40
     # coefficients lowest degree first: [-K, iB, M]

@@ -130,8 +130,9 @@ def _wrap(x: float) -> float:
 
 
 class Unresolved(AccuracyError):
-    """The phase along the contour needs more points than allowed (a list with
-    missing modes, or an eigenvalue on the contour).
+    """The phase along the contour needs more points than allowed.
+
+    A list with missing modes, or an eigenvalue on the contour.
     """
 
 
@@ -179,8 +180,10 @@ def contour_count(M, B, K, a: float, b: float, beta: float, *, known=None,
     eps_n = 1e-7 * scale
 
     def rate(z, t):
-        """D arg q / ds along the unit tangent t, by Cauchy-Riemann from the
-        change of log|q| along the inward normal i t (no 2 pi ambiguity).
+        """Rate d(arg q)/ds along the unit tangent t.
+
+        By Cauchy-Riemann, from the change of log|q| along the inward normal i t
+        (no 2 pi ambiguity).
         """
         return -(logq(z + 1j * t * eps_n).real - logq(z).real) / eps_n
 

@@ -140,7 +140,9 @@ class ModeSet:
         omega = np.concatenate([w, -np.conj(w[off])])
         vec = None if self._vectors is None else np.hstack(
             [self._vectors, np.conj(self._vectors[:, off])])
-        cat = (lambda a: None if a is None else np.concatenate([a, a[off]]))
+        def cat(a):
+            return None if a is None else np.concatenate([a, a[off]])
+
         return ModeSet(omega, vec, cat(self._eta), frequency_unit=self.frequency_unit,
                        condition=cat(self._kappa),
                        omega_n0=cat(self._omega_n0), method=self.method, options=self.options,
@@ -151,7 +153,9 @@ class ModeSet:
     def select(self, mask) -> ModeSet:
         """The modes where ``mask`` (k,) is true."""
         mask = np.asarray(mask, bool)
-        pick = (lambda a: None if a is None else a[mask])
+        def pick(a):
+            return None if a is None else a[mask]
+
         return ModeSet(self._omega[mask], None if self._vectors is None else
                        self._vectors[:, mask], self._eta[mask], condition=self._kappa[mask],
                        frequency_unit=self.frequency_unit, omega_n0=pick(self._omega_n0),

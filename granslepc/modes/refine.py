@@ -97,8 +97,10 @@ def _rayleigh(problem, w, x_local, mpi):
 
 
 def refine_pairs(problem, omega, X_local, *, target, max_it=6, which=None, rtol=None):
-    """Newton-type refinement of the pairs whose backward error exceeds ``target``
-    (or whose first-order relative error bound ``kappa eta`` exceeds ``rtol``).
+    """Newton-type refinement of inaccurate pairs.
+
+    Refined are the pairs whose backward error exceeds ``target`` or whose
+    first-order relative error bound ``kappa eta`` exceeds ``rtol``.
 
     Each step: w <- root nearest w of the complex-symmetric Rayleigh functional
     ``x^T P(w) x = 0`` (M, B, K symmetric, so the left eigenvector is conj(x)),
@@ -118,8 +120,10 @@ def refine_pairs(problem, omega, X_local, *, target, max_it=6, which=None, rtol=
     def good(e, k):
         return e <= target and (rtol is None or k * e <= rtol)
 
-    todo = (np.flatnonzero([not good(e, k) for e, k in zip(eta, kappa)]) if which is None
-            else np.asarray(which))
+    if which is None:
+        todo = np.flatnonzero([not good(e, k) for e, k in zip(eta, kappa, strict=True)])
+    else:
+        todo = np.asarray(which)
     if len(todo) == 0:
         return omega, X_local, eta, kappa
     mpi = problem.comm.tompi4py()

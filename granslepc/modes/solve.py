@@ -82,8 +82,10 @@ def to_half(omega, X):
 
 
 def merge_duplicates(problem, omega, X, tol):
-    """Drop pairs that repeat another: eigenvalues within ``sqrt(tol)|w|`` and vector
-    in the span of the kept ones (residual of the Gram projection < 1e-3).
+    """Drop pairs that repeat another.
+
+    A pair repeats when its eigenvalue is within ``sqrt(tol)|w|`` of kept ones and
+    its vector lies in their span (residual of the Gram projection < 1e-3).
 
     Multiple eigenvalues keep as many vectors as their eigenspace has. Collective.
     """
@@ -197,6 +199,22 @@ def _window_count(problem, a, b, how, known=None):
     return {"method": how, "count": mpi.bcast(result, root=0)}
 
 
+def _solve_away(solver, sigma, nev, tol, width):
+    """Solve at sigma, moved slightly if P(sigma) is singular.
+
+    A shift on a mode (e.g. an undamped mode on the real axis) is moved off it:
+    shifts are kept away from eigenvalues.
+    """
+    for k in range(4):
+        try:
+            return solver.solve(sigma, nev, tol=tol)
+        except InputError as exc:
+            if "singular" not in str(exc) or k == 3:
+                raise
+            sigma = sigma + 1e-3 * width * (0.5 - 0.5j) * (k + 1)
+            log.info("window shift moved to %s, away from an eigenvalue", sigma)
+
+
 def _pep_window(solver, problem, a, b, tol, nev_shift, rounds=3):
     """March shifts across [a, b]; yield every converged pair found so far. Problem units.
 
@@ -221,7 +239,7 @@ def _pep_window(solver, problem, a, b, tol, nev_shift, rounds=3):
         shifts = 0
         nev = nev_shift
         while True:
-            w, X = solver.solve(sigma, min(nev, n2), tol=tol)
+            w, X = _solve_away(solver, sigma, min(nev, n2), tol, b - a)
             w, X = to_half(w, X)
             ws.append(w)
             Xs.append(X)
@@ -353,7 +371,8 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
         elif nev is not None:
             t = complex(target) / fu
             t = -np.conj(t) if t.real < 0 else t
-            select = (lambda w: np.argsort(np.abs(w - t), kind="stable")[:nev])
+            def select(w):
+                return np.argsort(np.abs(w - t), kind="stable")[:nev]
         ms = finalize(problem, omega, X, method="dense", tol=tol, vectors=vectors,
                       options={}, on_inaccurate=on_inaccurate, count=count, select=select)
         if window is not None and not check_window(ms, to_half(omega, None)[0]):
@@ -365,7 +384,9 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
         try:
             if window is not None:
                 nev_shift = int(manager.value("window_nev", 40))
-                for omega, X, shifts in _pep_window(solver, problem, a, b, tol, nev_shift):
+                shifts = 0
+                for omega, X, shifts in _pep_window(solver, problem, a, b, tol,  # noqa: B007
+                                                    nev_shift):
                     omega, X = merge_duplicates(problem, omega, X, tol)
                     ms = finalize(problem, omega, X, method=f"pep:{solver.pep_type}", tol=tol,
                                   vectors=vectors, options=solver.last_options,

@@ -70,7 +70,7 @@ def test_n14_pep_and_circle():
     w = ms.omega_reduced
     # each found mode is one of the exact roots
     plus, _ = exact_proportional(w0, xi_r)
-    for x, kap, eta in zip(w, ms.condition, ms.backward_error):
+    for x, kap, eta in zip(w, ms.condition, ms.backward_error, strict=True):
         e = np.min(np.abs(plus - x)) / abs(x)
         assert e <= RTOL + 4 * kap * eta + 2 * reference_error(w0).max()
     lhs = np.abs(w) ** 2
@@ -126,7 +126,7 @@ def test_undamped_limit(xi):
                solve_modes(p, nev=30, target=0.5 * (w0[10] + w0[11]) * p.frequency_unit,
                            method="pep")):
         w = ms.full().omega_reduced
-        for x, kap, eta in zip(w, ms.full().condition, ms.full().backward_error):
+        for x, kap, eta in zip(w, ms.full().condition, ms.full().backward_error, strict=True):
             k = np.argmin(np.abs(np.abs(x.real) - w0))
             assert abs(abs(x) - w0[k]) <= (1e-12 + ref[k] + 4 * kap * eta) * w0[k]
             assert abs(x.imag) <= (1e-12 + 4 * kap * eta) * w0[k] + xi * w0[k] ** 2
