@@ -27,11 +27,20 @@ def pressed_pair(overlap, **kw):
 
 @pytest.mark.parametrize("v0", [0.05, 1.0])
 def test_head_on_hertz_collision(v0):
-    """Maximum overlap and contact time of an elastic collision (PHYSICS.md 7.3), 0.5%."""
+    """Maximum overlap and contact time of an elastic collision (PHYSICS.md 7.3).
+
+    With dt = t_c / 2000 the Verlet error is ~ (omega dt)^2 ~ (pi / 2000)^2 = 2.5e-6, and
+    sampling the maximum (or interpolating the contact ends) every dt costs as much:
+    tolerance 1e-5. The contact-time constant is the exact one,
+    t_c = (4/5) B(2/5, 1/2) (15/16)^{2/5} (m*^2 / (R* E*^2 v0))^{1/5}, 2.868266 (the
+    rounded 2.868 of PHYSICS.md is off by 1e-4).
+    """
+    from scipy.special import beta
+
     m = G.mass()
     mstar, rstar, estar = m / 2, R / 2, G.effective_young
     dmax = (15 * mstar * v0**2 / (16 * estar * math.sqrt(rstar))) ** 0.4
-    tc = 2.868 * (mstar**2 / (rstar * estar**2 * v0)) ** 0.2  # 2.86827 exactly
+    tc = 0.8 * beta(0.4, 0.5) * (15 / 16) ** 0.4 * (mstar**2 / (rstar * estar**2 * v0)) ** 0.2
     gap = 0.05 * dmax  # some 30 steps of approach before the contact
     sim = Simulation(pair([4e-3, 5e-3, 5e-3], [4e-3 + 2 * R + gap, 5e-3, 5e-3]), mu=math.inf,
                      dt=tc / 2000)
@@ -50,11 +59,12 @@ def test_head_on_hertz_collision(v0):
     a, b = on[0], on[-1]
     t_in = t[a - 1] + (t[a] - t[a - 1]) * (-d[a - 1]) / (d[a] - d[a - 1])
     t_out = t[b] + (t[b + 1] - t[b]) * d[b] / (d[b] - d[b + 1])
-    assert abs(d.max() / dmax - 1) < 5e-3
-    assert abs((t_out - t_in) / tc - 1) < 5e-3
-    # elastic: the rebound speed equals the impact speed (Verlet error ~ (omega dt)^2)
+    assert abs(d.max() / dmax - 1) < 1e-5
+    assert abs((t_out - t_in) / tc - 1) < 1e-5
+    # elastic: the rebound speed equals the impact speed (Verlet is symplectic: the
+    # (omega dt)^2 energy error during the contact does not accumulate; measured 2e-9)
     vrel = sim.velocities[0, 0] - sim.velocities[1, 0]
-    assert abs(vrel / v0 + 1) < 1e-4
+    assert abs(vrel / v0 + 1) < 1e-6
 
 
 def test_tangential_spring_objective_under_rigid_rotation():
