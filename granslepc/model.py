@@ -52,6 +52,7 @@ from .assembly import (
     used_contacts,
 )
 from .errors import InputError
+from .io.packing_file import on_root
 from .network import MOBILE_MOBILE, MOBILE_WALL, ContactNetwork, normalize_friction
 
 __all__ = ["Damping", "LinearModel", "DAMPING_MODELS"]
@@ -515,10 +516,9 @@ class LinearModel:
         """
         if format not in ("petsc", "matrix-market"):
             raise InputError(f"unknown export format {format!r}: use 'petsc' or 'matrix-market'")
-        rank = self._comm.getRank()
-        if rank == 0:
-            os.makedirs(directory, exist_ok=True)
-        self._comm.barrier()
+        mpi = self._comm.tompi4py()
+        # rank 0 does the file-system work; its errors are raised on every rank (no hang)
+        on_root(mpi, lambda: os.makedirs(directory, exist_ok=True))
         wall_b = self._c_wall.copy()
         wall_b.scale(self.xi_reduced)
         objects = {"M": self.M, "K": self.K, "B": self.B, "wall_K": self._k_wall,
@@ -537,11 +537,15 @@ class LinearModel:
                     gathered[name] = gather_csr(obj).real.tocsr()
                 else:
                     gathered[name] = self.vector_to_numpy(obj).real[:, None]
-            if rank == 0:
+
+            def write_mtx():
                 for name, value in gathered.items():
                     scipy.io.mmwrite(os.path.join(directory, name + ".mtx"), value,
                                      field="real", symmetry="general")
-        if rank == 0:
+
+            on_root(mpi, write_mtx)
+
+        def write_units():
             meta = {"length_unit_m": self.length_unit, "mass_unit_kg": self.mass_unit,
                     "stiffness_unit_N_per_m": self.stiffness_unit, "time_unit_s": self.time_unit,
                     "friction": self.friction, "dofs_per_grain": self.dofs_per_grain,
@@ -552,7 +556,8 @@ class LinearModel:
                                   "-(wall_K - i w wall_B), all reduced; rotations as L0*theta"}
             with open(os.path.join(directory, "units.json"), "w") as fh:
                 json.dump(meta, fh, indent=1)
-        self._comm.barrier()
+
+        on_root(mpi, write_units)
 
     def __repr__(self):
         return (f"LinearModel(n_grains={self.n_grains}, n_dof={self.n_dof}, "

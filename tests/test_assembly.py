@@ -192,3 +192,25 @@ def test_model_matrices_stay_declared_symmetric():
     copy = model.K.copy()
     copy.scale(1j)
     assert copy.isHermitianKnown() == (False, False)  # i K is not Hermitian
+
+
+@pytest.mark.mpi
+def test_export_error_is_raised_on_every_rank(comm):
+    """Rank 0 creates the directory: if it cannot, every rank raises (none waits for it)."""
+    import os
+    import tempfile
+
+    from granslepc._petsc import PETSc
+    model = LinearModel.from_packing(rattler_packing().packing, friction="slip",
+                                     comm=PETSc.COMM_WORLD)
+    blocker = None
+    if comm.rank == 0:
+        fd, blocker = tempfile.mkstemp()  # a file where the directory should go
+        os.close(fd)
+    blocker = comm.bcast(blocker, root=0)
+    for fmt in ("petsc", "matrix-market"):
+        with pytest.raises(FileExistsError):
+            model.export(blocker, format=fmt)
+    comm.Barrier()
+    if comm.rank == 0:
+        os.unlink(blocker)
