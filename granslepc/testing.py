@@ -183,8 +183,8 @@ def rattler_packing(grains=DEFAULT_GRAINS, overlap=1e-4) -> Case:
       each, no path to a wall).
 
     Expected: ``rattlers_slip`` and ``rattlers_stick`` (sorted packing indices
-    that must be removed) and ``rounds_stick`` (``bridge`` goes only after
-    ``top``: a cascade).
+    that must be removed; ``bridge`` goes only after ``top``, a cascade), and the
+    indices ``bridge``, ``top``, ``zero`` and ``tetra`` of the added grains.
     """
     R = grains.radius
     d = 2 * R * (1 - overlap / 2)  # centre distance: overlap * R
