@@ -40,7 +40,7 @@ from .._version import __version__
 from ..errors import ConvergenceError, InputError
 from ..grains import Grains
 from ..packing import Packing
-from .simulation import DemDamping, Simulation
+from .simulation import DemDamping, Simulation, _check_number
 
 __all__ = ["generate_packing", "ProtocolSettings"]
 
@@ -107,16 +107,6 @@ class ProtocolSettings:
                              f"(random insertion), got {self.initial_packing_fraction}")
 
 
-def _number(name, value, *, allow_inf=False, allow_zero=True):
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or math.isnan(value) or (math.isinf(value) and not allow_inf) or value < 0 \
-            or (value == 0 and not allow_zero):
-        raise InputError(f"{name} must be a {'finite ' if not allow_inf else ''}"
-                         f"{'positive' if not allow_zero else 'non-negative'} number, "
-                         f"got {value!r}")
-    return float(value)
-
-
 def generate_packing(n_grains: int, seed: int, grains: Grains = _PAPER_GRAINS, *,
                      polydispersity: float = 0.0, target_pressure: float = 5.0e3,
                      mu: float = 0.5, progress=None,
@@ -175,15 +165,15 @@ def generate_packing(n_grains: int, seed: int, grains: Grains = _PAPER_GRAINS, *
         raise InputError(f"grains must be a Grains, got {type(grains).__name__}")
     if not isinstance(settings, ProtocolSettings):
         raise InputError(f"settings must be a ProtocolSettings, got {type(settings).__name__}")
-    p = _number("polydispersity", polydispersity)
+    p = _check_number("polydispersity", polydispersity)
     if p >= 0.5:
         raise InputError(f"polydispersity must be below 0.5, got {p}")
-    pt = _number("target_pressure", target_pressure, allow_zero=False)
+    pt = _check_number("target_pressure", target_pressure, positive=True)
     estar = grains.effective_young
     if not 1e-9 * estar <= pt <= 1e-3 * estar:
         raise InputError(f"target_pressure {pt:.4g} Pa is unreachable: it must lie in "
                          f"[1e-9, 1e-3] E* = [{1e-9 * estar:.4g}, {1e-3 * estar:.4g}] Pa")
-    mu = _number("mu", mu, allow_inf=True)
+    mu = _check_number("mu", mu, allow_inf=True)
     if progress is not None and not callable(progress):
         raise InputError("progress must be callable(stage, fraction, message) or None")
     report = progress if progress is not None else (lambda *a: None)

@@ -148,8 +148,14 @@ class Contacts:
 
 
 def _check_number(name, value, *, allow_inf=False, positive=False):
-    if not isinstance(value, (int, float, np.floating, np.integer)) or math.isnan(value) or \
-            (not allow_inf and math.isinf(value)) or value < 0 or (positive and value == 0):
+    """Return ``float(value)``, or raise InputError naming ``name``.
+
+    Accepted: a number >= 0 (> 0 if ``positive``), finite unless ``allow_inf``;
+    booleans are not numbers here.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+            or math.isnan(value) or (not allow_inf and math.isinf(value)) or value < 0 \
+            or (positive and value == 0):
         kind = "positive" if positive else ">= 0"
         raise InputError(f"{name} must be a {'' if allow_inf else 'finite '}number {kind}, "
                          f"got {value!r}")

@@ -209,3 +209,10 @@ def test_bad_simulation_inputs():
                  periodic=(True, False, False))
     with pytest.raises(InputError, match="periodic box length"):
         Simulation(small)
+
+
+def test_booleans_are_not_numbers():
+    p, _ = pressed_pair(1e-7)
+    for kw in ({"mu": True}, {"dt": True}, {"skin": True}):
+        with pytest.raises(InputError, match=next(iter(kw))):
+            Simulation(p, **kw)
