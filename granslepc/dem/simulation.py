@@ -69,8 +69,10 @@ class DemDamping:
         k_t = 8 G* a (the DEM counterpart of B = xi K).
         ``contact`` (the paper's, eq. for F_diss): c_n = xi mean(k_n),
         c_t = xi mean(k_t), the means over the contacts of the packing the
-        :class:`Simulation` starts from (taken once), or ``kn_mean``/``kt_mean``
-        in N/m if given (e.g. from the linear model, for an exact comparison).
+        :class:`Simulation` starts from (taken once; contacts between two fixed
+        grains excluded, as in the linear model), or ``kn_mean``/``kt_mean``
+        in N/m if given (e.g. from the linear model, for an exact comparison
+        when it removed rattlers).
     xi : float
         Damping time in s (proportional and contact models).
     normal, tangential : float
@@ -280,11 +282,15 @@ class Simulation:
         kn_mean, kt_mean = d.kn_mean, d.kt_mean
         if kn_mean is None or kt_mean is None:
             c = self.contacts()
-            if len(c) == 0:
-                raise InputError("the 'contact' damping model needs contacts to average the "
-                                 "stiffness over (or give kn_mean and kt_mean)")
-            rstar = self.radii[c.i] * self.radii[c.j] / (self.radii[c.i] + self.radii[c.j])
-            a = np.sqrt(rstar * c.overlap)
+            # contacts between two wall grains carry no dynamics (the linear model's mean
+            # leaves them out too); their overlaps are unrelated to the mobile grains'
+            keep = ~(self.fixed[c.i] & self.fixed[c.j])
+            if not keep.any():
+                raise InputError("the 'contact' damping model needs contacts of mobile grains "
+                                 "to average the stiffness over (or give kn_mean and kt_mean)")
+            ci, cj = c.i[keep], c.j[keep]
+            rstar = self.radii[ci] * self.radii[cj] / (self.radii[ci] + self.radii[cj])
+            a = np.sqrt(rstar * c.overlap[keep])
             kn_mean = float(np.mean(2.0 * self._estar * a)) if kn_mean is None else kn_mean
             kt_mean = float(np.mean(8.0 * self._gstar * a)) if kt_mean is None else kt_mean
         self.contact_stiffness_means = (float(kn_mean), float(kt_mean))

@@ -90,6 +90,30 @@ def test_contact_damping_uses_mean_stiffness(cluster):
     assert sim.kinetic_energy() < k0 and sim.dissipated_energy > 0
 
 
+def test_contact_damping_mean_is_the_linear_models():
+    """On the shipped N = 14 packing (walls pressed together far harder than the mobile
+    grains) the DEM's mean stiffnesses leave out wall-wall contacts, like the linear model.
+
+    Both compute each overlap from the positions (absolute error ~ eps 2R), so k ~ sqrt(delta)
+    agrees to ~ eps 2R / delta_min per contact.
+    """
+    from pathlib import Path
+
+    from granslepc import Packing
+    from granslepc._petsc import PETSc
+    from granslepc.model import LinearModel
+    packing = Packing.load(Path(__file__).resolve().parents[2] / "data" / "packing_N14.h5")
+    sim = Simulation(packing, mu=math.inf, damping=DemDamping.contact(1e-6))
+    model = LinearModel.from_packing(packing, friction="stick", comm=PETSc.COMM_SELF)
+    assert model.removed_rattlers.size == 0  # same contacts on both sides
+    c = sim.contacts()
+    mobile = ~(packing.fixed[c.i] & packing.fixed[c.j])
+    assert not mobile.all()  # the packing has wall-wall contacts to leave out
+    tol = 8 * np.finfo(float).eps * 2 * G.radius / c.overlap[mobile].min()
+    np.testing.assert_allclose(sim.contact_stiffness_means, model.mean_contact_stiffness,
+                               rtol=tol, atol=0)
+
+
 def test_copy_is_independent_and_symmetric_differences(cluster):
     """Two copies displaced by +h u and -h u give a central difference of the forces."""
     sim = Simulation(cluster, mu=math.inf, gravity=np.zeros(3))
