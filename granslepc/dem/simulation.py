@@ -604,7 +604,16 @@ class Simulation:
 
         f is the force on j (springs, no dashpots), d the branch vector from i
         to j; compression positive, so the pressure is trace / 3.
+
+        Raises
+        ------
+        InputError
+            If the box is not periodic along every axis (the box volume is then
+            not the volume the contacts fill).
         """
+        if not self.periodic.all():
+            raise InputError(f"stress needs a box periodic along x, y and z, got periodic="
+                             f"{self.periodic.tolist()}")
         c = self.contacts()
         f = c.normal_force[:, None] * c.branch / np.linalg.norm(c.branch, axis=1)[:, None] \
             + c.tangential_force

@@ -216,3 +216,9 @@ def test_booleans_are_not_numbers():
     for kw in ({"mu": True}, {"dt": True}, {"skin": True}):
         with pytest.raises(InputError, match=next(iter(kw))):
             Simulation(p, **kw)
+
+
+def test_stress_needs_a_fully_periodic_box():
+    p, _ = pressed_pair(1e-7)  # not periodic
+    with pytest.raises(InputError, match="periodic along x, y and z"):
+        Simulation(p).pressure()
