@@ -12,6 +12,8 @@ about it (PHYSICS.md section 7). All are pure numpy, no DEM needed.
 - :func:`synthetic_packing`: a jammed-like packing of any size (a jittered fcc
   lattice with polydisperse radii, about half the neighbour pairs touching),
   for benchmarks and generic property tests.
+- :func:`pair_through_two_images`: two grains in a box barely wider than two
+  diameters, touching on both sides (two contacts between one pair).
 - :func:`rattler_packing`: a rigid fcc block with grains added that must be
   removed as rattlers (zero contacts, a two-contact bridge, a grain balanced on
   it, a floating tetrahedron), per friction model.
@@ -31,7 +33,8 @@ from .packing import Packing
 DEFAULT_GRAINS = Grains()
 
 __all__ = ["Case", "DEFAULT_GRAINS", "hertz_overlap", "tangent_stiffness", "chain_frequencies",
-           "grain_on_wall", "column_lattice", "synthetic_packing", "rattler_packing"]
+           "grain_on_wall", "column_lattice", "synthetic_packing", "rattler_packing",
+           "pair_through_two_images"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -218,3 +221,18 @@ def rattler_packing(grains=DEFAULT_GRAINS, overlap=1e-4) -> Case:
     expected = sorted([ib, it, iz, *itet])
     return Case(packing, {"rattlers_slip": np.array(expected), "rattlers_stick": np.array(expected),
                           "bridge": ib, "top": it, "zero": iz, "tetra": np.array(itet)})
+
+
+def pair_through_two_images(grains=DEFAULT_GRAINS, gap=2e-6) -> Case:
+    """Two mobile grains along x in a periodic box of 4 R - ``gap``: they touch twice.
+
+    The centres are L/2 apart, so the pair touches directly and through the
+    periodic image, each contact with overlap ``gap / 2`` (m) along the x axis.
+    No walls and no gravity. Expected: ``n_contacts`` (2), ``overlap`` (m).
+    """
+    R = grains.radius
+    L = 4 * R - gap
+    packing = Packing(positions=[[R, 0.5 * L, R], [R + L / 2, 0.5 * L, R]], radii=[R, R],
+                      fixed=[False, False], box=[L, L, 4 * R], gravity=[0.0, 0.0, 0.0],
+                      grains=grains, metadata={"case": "pair_through_two_images"})
+    return Case(packing, {"n_contacts": 2, "overlap": gap / 2})

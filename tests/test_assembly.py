@@ -16,7 +16,7 @@ from granslepc.assembly import (
 )
 from granslepc.model import Damping, LinearModel
 from granslepc.network import ContactNetwork
-from granslepc.testing import rattler_packing, synthetic_packing
+from granslepc.testing import pair_through_two_images, rattler_packing, synthetic_packing
 
 EPS = np.finfo(float).eps
 
@@ -128,12 +128,7 @@ def test_parallel_assembly_equals_serial(comm, case):
 
 def test_two_contacts_between_one_pair_are_summed():
     """A pair touching through two periodic images: both contacts land in one block."""
-    from granslepc import Packing
-    R = 1e-3
-    L = 4 * R - 2e-6
-    packing = Packing(positions=[[R, 0.5 * L, R], [R + L / 2, 0.5 * L, R]], radii=[R, R],
-                      fixed=[False, False], box=[L, L, 4 * R])
-    net = ContactNetwork.from_packing(packing)
+    net = ContactNetwork.from_packing(pair_through_two_images().packing)
     assert net.n_contacts == 2
     layout = dof_layout(net, "slip")
     K = assemble_rows(net, layout, dtype=float).K.toarray()

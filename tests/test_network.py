@@ -13,7 +13,13 @@ from granslepc.network import (
     ContactNetwork,
     normalize_friction,
 )
-from granslepc.testing import column_lattice, grain_on_wall, rattler_packing, synthetic_packing
+from granslepc.testing import (
+    column_lattice,
+    grain_on_wall,
+    pair_through_two_images,
+    rattler_packing,
+    synthetic_packing,
+)
 
 EPS = np.finfo(float).eps
 
@@ -97,13 +103,13 @@ def test_periodic_images_of_a_lattice():
 
 def test_pair_touching_through_two_images():
     """In a box only slightly wider than two grains, a pair touches on both sides."""
-    R = 1e-3
-    L = 4 * R - 2e-6
-    packing = Packing(positions=[[R, 0.5 * L, R], [R + L / 2, 0.5 * L, R]], radii=[R, R],
-                      fixed=[False, False], box=[L, L, 4 * R])
-    net = ContactNetwork.from_packing(packing)
-    assert net.n_contacts == 2
+    case = pair_through_two_images()
+    net = ContactNetwork.from_packing(case.packing)
+    assert net.n_contacts == case.expected["n_contacts"] == 2
     np.testing.assert_allclose(sorted(net.normals[:, 0]), [-1, 1], rtol=0, atol=EPS)
+    # overlaps from positions: absolute error ~ eps * 4R
+    np.testing.assert_allclose(net.overlaps, case.expected["overlap"], rtol=0,
+                               atol=8 * EPS * 4 * case.packing.radii[0])
 
 
 def test_overlap_beyond_physical_limit():
