@@ -220,6 +220,15 @@ class LinearModel:
             raise InputError(f"damping must be a Damping, got {type(damping).__name__}")
         if rattlers not in ("remove", "keep"):
             raise InputError(f"unknown rattlers option {rattlers!r}: use 'remove' or 'keep'")
+        if regularization is not None:
+            if rattlers != "keep":
+                raise InputError("regularization applies to kept rattlers only: pass "
+                                 "rattlers='keep' with it")
+            if isinstance(regularization, bool) or not isinstance(
+                    regularization, (int, float, np.integer, np.floating)) \
+                    or not math.isfinite(regularization) or regularization < 0:
+                raise InputError(f"regularization must be a finite number >= 0 (stiffness "
+                                 f"units), got {regularization!r}")
         if grains is not None and grains != packing.grains:
             packing = packing.replace(grains=grains)
         comm = _petsc_comm(comm)

@@ -458,6 +458,11 @@ def test_bad_inputs():
         LinearModel.from_packing(ok, rattlers="drop", comm=SELF)
     with pytest.raises(InputError, match="finite and >= 0"):
         LinearModel.from_packing(ok, damping=Damping("contact", -1.0), comm=SELF)
+    for bad in (-1e-8, math.nan, math.inf, "1e-8"):
+        with pytest.raises(InputError, match="regularization must be a finite number >= 0"):
+            LinearModel.from_packing(ok, rattlers="keep", regularization=bad, comm=SELF)
+    with pytest.raises(InputError, match="kept rattlers only"):
+        LinearModel.from_packing(ok, regularization=1e-8, comm=SELF)  # would be ignored
 
 
 def test_to_grains_and_mpi4py_comm(small):
