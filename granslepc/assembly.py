@@ -352,6 +352,12 @@ class _BlockRows:
         self.base = bptr[local] * bs * bs + (k - bptr[local]) * bs
         self.stride = nb[local] * bs
         self.nnz = keys.size * bs * bs
+        # the CSR arrays are int32 (PETSc's index type here): refuse what would wrap
+        if self.nnz > np.iinfo(np.int32).max:
+            raise InputError(f"{self.nnz} nonzeros in the rows of grains [{g0}, {g1}) overflow "
+                             f"the 32-bit CSR indices: use more ranks")
+        if n * bs > np.iinfo(np.int32).max:
+            raise InputError(f"{n * bs} degrees of freedom overflow the 32-bit CSR indices")
         self.indptr = np.concatenate([[0], np.cumsum(np.repeat(nb * bs, bs))]).astype(np.int32)
         cols = (block_cols[:, None] * bs + np.arange(bs)).ravel().astype(np.int32)
         self.indices = np.empty(self.nnz, dtype=np.int32)
