@@ -139,9 +139,11 @@ def main(large=False):
                                        damping=Damping("contact", 2e-7))
         bench_target(big, "synthetic N ~ 1e4 frictional")
     bench_types(prob, target)
-    print("Default: TOAR with MUMPS shift-and-invert and scalar scaling: fastest here at "
-          "every tolerance among the types that converge for any target, and it needs no "
-          "Hermitian structure (STOAR only applies to targets on the imaginary axis).")
+    print("Default: TOAR with MUMPS shift-and-invert and scalar scaling. On N = 400 it runs "
+          "within noise of LINEAR (which is sometimes faster) and ahead of QARNOLDI; it is the "
+          "default because its compact Krylov basis needs about half LINEAR's memory (n (k+2) "
+          "vs 2n k vectors), it works for any target, and it needs no Hermitian structure "
+          "(STOAR applies only to targets on the imaginary axis; JD does not converge here).")
 
 
 if __name__ == "__main__":
