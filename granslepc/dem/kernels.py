@@ -271,9 +271,10 @@ def advance(nsteps, dt, x, v, w, F, T, x_build, half_skin, inv_m, inv_I, mobile,
     ``energy[0]`` accumulates the dissipated energy: Coulomb slip, and the work
     of the dashpot forces of step k over the displacement they drive,
     x_{k+1/2} -> x_{k+3/2}, i.e. -dt sum_i (Fd_i . v_i + Td_i . w_i) with the
-    full-step velocities (second order in dt). ``energy[1]`` accumulates the
-    work done on the grains by the moving fixed grains. Returns the number of
-    steps done.
+    full-step velocities (second order in dt), over mobile and moving fixed
+    grains alike. ``energy[1]`` accumulates the work done on the grains by the
+    moving fixed grains, -sum (F(t) + F(t + dt)) / 2 . du over their steps
+    (trapezoidal, second order). Returns the number of steps done.
     """
     n = x.shape[0]
     hdt = 0.5 * dt
@@ -296,6 +297,7 @@ def advance(nsteps, dt, x, v, w, F, T, x_build, half_skin, inv_m, inv_I, mobile,
                 for a in range(3):
                     xn = wall_ref[i, a] + wall_targets[step + 1, a]
                     du[i, a] = xn - x[i, a]
+                    energy[1] -= 0.5 * F[i, a] * du[i, a]  # trapezoid: force at the start
                     dth[i, a] = 0.0
                     v[i, a] = (wall_targets[step + 2, a] - wall_targets[step, a]) / (2.0 * dt)
                     vp[i, a] = v[i, a]
@@ -305,6 +307,7 @@ def advance(nsteps, dt, x, v, w, F, T, x_build, half_skin, inv_m, inv_I, mobile,
             else:
                 for a in range(3):
                     du[i, a] = wall_du[i, a]
+                    energy[1] -= 0.5 * F[i, a] * du[i, a]  # trapezoid: force at the start
                     dth[i, a] = 0.0
                     v[i, a] = wall_v[i, a]
                     vp[i, a] = wall_v[i, a]
@@ -325,9 +328,14 @@ def advance(nsteps, dt, x, v, w, F, T, x_build, half_skin, inv_m, inv_I, mobile,
                     for a in range(3):
                         energy[0] -= dt * (Fd[i, a] * v[i, a] + Td[i, a] * w[i, a])
             else:
-                # work of the walls on the grains: minus the work of the grains on the walls
+                # work of the walls on the grains: minus the work of the grains on the walls,
+                # trapezoidal in the force (second order), and the dashpots' power on the
+                # moving walls, part of what the dashpots dissipate (walls do not spin)
                 for a in range(3):
-                    energy[1] -= F[i, a] * du[i, a]
+                    energy[1] -= 0.5 * F[i, a] * du[i, a]
+                if damped:
+                    for a in range(3):
+                        energy[0] -= dt * Fd[i, a] * v[i, a]
         done += 1
         far = False
         for i in range(n):

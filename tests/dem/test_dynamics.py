@@ -183,6 +183,43 @@ def test_moving_wall_is_followed_and_pushes():
         sim.run(steps=1, until=1.0)
 
 
+@pytest.mark.parametrize("xi", [0.0, 1e-6])
+def test_energy_balance_with_a_shaken_wall(xi):
+    """kinetic + elastic + gravitational + dissipated - wall work is conserved while the wall
+    moves (amplitude 0.3 of the static overlap: the contact stays closed).
+
+    Balance over a window [t1, t2] after the start. Undamped, the only error is Verlet's
+    and the trapezoidal wall work's, O(dt^2): a quarter when dt halves. With dashpots,
+    their work is summed with the power at the end of each step, which adds the
+    end-point term dt (P(t2) - P(t1)) / 2 <= dt max|P|, about 2 dt / (t2 - t1) of the
+    dissipated energy (max|P| ~ twice the mean): first order, not accumulating.
+    """
+    def run(factor):
+        sim = _resting_grain(damping=DemDamping.proportional(xi) if xi else None)
+        sim.dt = sim.dt * factor
+        delta = 2 * G.radius - (sim.positions[1, 2] - sim.positions[0, 2])
+        amplitude, period = 0.3 * delta, 2e-5
+        sim.move_fixed(lambda t: np.array([0.0, 0.0, amplitude * math.sin(2 * math.pi * t
+                                                                           / period)]))
+        t1, t2 = 1e-5, 5e-5
+        sim.run(until=t1)
+        e1 = sim.total_energy() + sim.dissipated_energy - sim.wall_work
+        w1, d1 = sim.wall_work, sim.dissipated_energy
+        sim.run(until=t2)
+        assert len(sim.contacts()) == 1
+        residual = sim.total_energy() + sim.dissipated_energy - sim.wall_work - e1
+        return residual, abs(sim.wall_work - w1), sim.dissipated_energy - d1, sim.dt, t2 - t1
+
+    (coarse, work, dissipated, dt, window), (fine, *_) = run(1.0), run(0.5)
+    assert work > 0
+    if xi == 0:
+        assert abs(coarse) < 1e-2 * work and abs(fine) < abs(coarse) / 3  # second order
+    else:
+        assert dissipated > 0.1 * work  # the dashpots matter
+        assert abs(coarse) < 2 * dt / window * dissipated
+        assert abs(fine) < 0.6 * abs(coarse)  # first order (the end-point term)
+
+
 def _resting_grain(**kw):
     from granslepc import Packing
     R = G.radius
