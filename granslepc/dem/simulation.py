@@ -28,7 +28,9 @@ Energies
 kinetic (mobile grains, with rotations) + elastic (Hertz and tangential springs)
 + gravitational, plus the dissipated energy (dashpot work and Coulomb slip) and
 the work of moving walls, are bookkept so that their balance can be tested:
-second order in dt with dashpots while contacts persist; the incremental
+second order in dt with dashpots while contacts persist, apart from an end-point
+term dt (P(t2) - P(t1)) / 2 of the dashpot power P that does not accumulate (the
+dashpot work is summed with the power at the end of each step); the incremental
 tangential law itself is conservative only to higher order in the vibration
 amplitude (see :mod:`granslepc.dem.kernels`).
 
