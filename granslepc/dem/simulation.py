@@ -513,15 +513,21 @@ class Simulation:
         """Quasi-static increment: move every grain by ``du`` and rotate it by ``dtheta``.
 
         Mobile and fixed grains alike move by ``du`` (n, 3) in m and rotate by
-        ``dtheta`` (n, 3) in rad; the tangential springs are updated exactly as
-        in a time step (rotated with the contact, then -k_t times the
+        ``dtheta`` (n, 3) in rad (shape (3,): the same for every grain); the
+        tangential springs are updated exactly as in a time step (rotated with
+        the contact, then -k_t times the
         tangential relative displacement of the contact points). Velocities are
         not changed (dashpots act on the current velocities, zero when at rest).
         Afterwards :meth:`forces` and :meth:`torques` give the new forces.
         """
         n = self.n_grains
-        du = np.ascontiguousarray(np.broadcast_to(np.asarray(du, dtype=float), (n, 3)))
-        dth = np.ascontiguousarray(np.broadcast_to(np.asarray(dtheta, dtype=float), (n, 3)))
+        du, dth = np.asarray(du, dtype=float), np.asarray(dtheta, dtype=float)
+        for name, value in (("du", du), ("dtheta", dth)):
+            if value.shape not in ((3,), (n, 3)):
+                raise InputError(f"displace: {name} must have shape (3,) or ({n}, 3), "
+                                 f"got {value.shape}")
+        du = np.ascontiguousarray(np.broadcast_to(du, (n, 3)))
+        dth = np.ascontiguousarray(np.broadcast_to(dth, (n, 3)))
         if not (np.isfinite(du).all() and np.isfinite(dth).all()):
             raise InputError("displace needs finite du and dtheta")
         self._x += du

@@ -222,3 +222,11 @@ def test_stress_needs_a_fully_periodic_box():
     p, _ = pressed_pair(1e-7)  # not periodic
     with pytest.raises(InputError, match="periodic along x, y and z"):
         Simulation(p).pressure()
+
+
+def test_displace_names_a_bad_shape():
+    sim = Simulation(pressed_pair(1e-7)[0])
+    with pytest.raises(InputError, match=r"du must have shape \(3,\) or \(2, 3\)"):
+        sim.displace(np.zeros((3, 3)), np.zeros(3))
+    with pytest.raises(InputError, match="dtheta"):
+        sim.displace(np.zeros(3), np.zeros((2, 2)))
