@@ -78,11 +78,26 @@ BAD = {
 }
 
 
+#: What the message of each BAD case must name (the field, or the problem).
+NAMED = {"nan position": "positions of grain 0 is not finite",
+         "inf position": "positions of grain 0 is not finite",
+         "negative radius": "radii of grain 1 is not positive",
+         "zero radius": "radii of grain 1 is not positive",
+         "nan radius": "radii of grain 1 is not finite",
+         "positions shape": "positions must have shape", "radii length": "radii must have shape",
+         "fixed length": "fixed must have shape", "fixed dtype": "fixed must be booleans",
+         "outside box": "grain 0 .* outside the box",
+         "negative coordinate": "grain 0 .* outside the box", "empty": "empty",
+         "box shape": "box must have shape", "box negative": "box lengths",
+         "periodic shape": "periodic must be", "gravity nan": "gravity must be finite",
+         "grain larger than periodic box": "periodic axis x", "grains type": "grains must be",
+         "metadata value": "metadata"}
+
+
 @pytest.mark.parametrize("case", BAD)
 def test_validation_errors(case):
-    with pytest.raises(InputError) as info:
+    with pytest.raises(InputError, match=NAMED[case]):
         make_packing(**BAD[case])
-    assert "Packing" in str(info.value) or "grain" in str(info.value)
 
 
 def test_validation_names_the_grain():
