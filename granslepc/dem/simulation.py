@@ -95,11 +95,8 @@ class DemDamping:
             raise InputError(f"DemDamping.model must be one of {_MODELS}, got {self.model!r}")
         for name in ("xi", "normal", "tangential", "kn_mean", "kt_mean"):
             value = getattr(self, name)
-            if value is None:
-                continue
-            if not (isinstance(value, (int, float, np.floating, np.integer))
-                    and math.isfinite(value) and value >= 0):
-                raise InputError(f"DemDamping.{name} must be a finite number >= 0, got {value!r}")
+            if value is not None:
+                _check_number(f"DemDamping.{name}", value)
 
     @classmethod
     def constant(cls, normal: float, tangential: float | None = None) -> DemDamping:

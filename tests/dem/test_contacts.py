@@ -216,6 +216,8 @@ def test_booleans_are_not_numbers():
     for kw in ({"mu": True}, {"dt": True}, {"skin": True}):
         with pytest.raises(InputError, match=next(iter(kw))):
             Simulation(p, **kw)
+    with pytest.raises(InputError, match="DemDamping.xi"):
+        DemDamping.proportional(True)
 
 
 def test_stress_needs_a_fully_periodic_box():
