@@ -95,6 +95,26 @@ class Damping:
         object.__setattr__(self, "xi", float(xi))
 
 
+def _on_every_rank(comm, work):
+    """``work()`` on every rank; if it raised on any, raise the first rank's error on all.
+
+    For the per-rank part of a collective build (each rank assembles its own
+    rows): an error on one rank must not leave the others waiting in the next
+    collective call. Collective on comm.
+    """
+    try:
+        result, error = work(), None
+    except Exception as exc:
+        result, error = None, exc
+    if comm.getSize() > 1:
+        failed = [e for e in comm.tompi4py().allgather(error) if e is not None]
+        if failed:
+            raise failed[0]
+    elif error is not None:
+        raise error
+    return result
+
+
 def _petsc_comm(comm):
     if comm is None:
         return PETSc.COMM_WORLD
@@ -280,9 +300,9 @@ class LinearModel:
                 passes.append((False, True))
         c_wall = None
         for stiff, damp in passes:
-            rows = assemble_rows(network, layout, (g0, g1), prestress=prestress,
-                                 damping=mean if damp else None,
-                                 regularization=regularization, stiffness=stiff)
+            rows = _on_every_rank(comm, lambda stiff=stiff, damp=damp: assemble_rows(
+                network, layout, (g0, g1), prestress=prestress, damping=mean if damp else None,
+                regularization=regularization, stiffness=stiff))
             k_csr, c_csr = rows.K, rows.C
             if stiff:
                 k_wall = petsc_vec(rows.k_wall, n_dof, bs, comm)

@@ -209,3 +209,24 @@ def test_export_error_is_raised_on_every_rank(comm):
     comm.Barrier()
     if comm.rank == 0:
         os.unlink(blocker)
+
+
+@pytest.mark.mpi
+def test_assembly_error_on_one_rank_is_raised_on_every_rank(comm, monkeypatch):
+    """Each rank assembles its own rows: a failure there (say, an index overflow on the
+    rank with the densest rows) must reach every rank, not leave them in a collective."""
+    import granslepc.model as model_module
+    from granslepc._petsc import PETSc
+    from granslepc.errors import InputError
+
+    real = model_module.assemble_rows
+
+    def failing_on_last_rank(*args, **kwargs):
+        if comm.rank == comm.size - 1:
+            raise InputError("rows of the last rank cannot be assembled")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(model_module, "assemble_rows", failing_on_last_rank)
+    with pytest.raises(InputError, match="rows of the last rank"):
+        LinearModel.from_packing(rattler_packing().packing, friction="slip",
+                                 comm=PETSc.COMM_WORLD)
