@@ -671,8 +671,10 @@ class Simulation:
         self._w[:] = 0.0
         self._ft[:] = 0.0
         mu, self.mu = self.mu, 0.0
-        self._evaluate(zero, zero)
-        self.mu = mu
+        try:
+            self._evaluate(zero, zero)
+        finally:
+            self.mu = mu
         total = 0
         inv_m = np.empty(n)
         max_move = 0.02 * float(self.radii.min())
