@@ -223,17 +223,24 @@ def _pep_window(solver, problem, a, b, tol, nev_shift, rounds=3):
     so far, of height H (plus a margin); a disk covers the band over a width
     2 sqrt(r^2 - H^2/4), the step to the next shift. When r is too small for
     the band, the shift is redone with twice the pairs. Each round that the
-    count rejects doubles the pairs per shift and covers the whole strip
+    count rejects doubles the pairs per shift; the second covers Im omega from 0
+    down to twice the deepest seen, the third the whole strip
     ``-beta/2 <= Im omega <= 0`` in which modes can lie.
     """
     ws, Xs = [], []
     n2 = 2 * problem.n
+    seen_lo = None
     for round_ in range(rounds):
         sigma = complex(a, 0.0)
         lo_im, hi_im = None, None
-        if round_ > 0:
-            # the count said modes are missing: cover the whole strip that can hold
-            # modes, -beta/2 <= Im omega <= 0 (QuadraticEigenproblem.damping_bound)
+        if round_ == 1 and seen_lo is not None:
+            # the count said modes are missing: cover from the real axis down to twice
+            # the deepest Im omega seen
+            lo_im, hi_im = max(2 * seen_lo, -0.5 * problem.damping_bound), 0.0
+            sigma = complex(a, 0.5 * lo_im)
+        elif round_ > 0:
+            # still missing: cover the whole strip that can hold modes,
+            # -beta/2 <= Im omega <= 0 (QuadraticEigenproblem.damping_bound)
             lo_im, hi_im = -0.5 * problem.damping_bound, 0.0
             sigma = complex(a, 0.5 * lo_im)
         shifts = 0
@@ -258,6 +265,7 @@ def _pep_window(solver, problem, a, b, tol, nev_shift, rounds=3):
             if sigma.real + half_width >= b or nev >= n2:
                 break
             sigma = complex(sigma.real + 1.8 * half_width, 0.5 * (lo_im + hi_im))
+        seen_lo = lo_im if seen_lo is None else min(seen_lo, lo_im)
         yield np.concatenate(ws), np.hstack(Xs), shifts
         nev_shift *= 2
 
