@@ -30,6 +30,8 @@ _LAZY = {
     "QuadraticEigenproblem": "granslepc.problem",
     "solve_modes": "granslepc.modes",
     "ModeSet": "granslepc.modes",
+    "solve_state_space": "granslepc.modes",
+    "determinant_zeros": "granslepc.modes",
 }
 
 __all__ = ["__version__", "Grains", "Packing", "GranslepcError", "InputError",

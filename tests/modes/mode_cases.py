@@ -4,7 +4,6 @@ import functools
 import pathlib
 
 import numpy as np
-import pytest
 
 import granslepc
 from granslepc.model import Damping, LinearModel
@@ -18,20 +17,16 @@ EPS = np.finfo(float).eps
 def packing(n):
     path = DATA / f"packing_N{n}.h5"
     if not path.exists():
-        pytest.skip(f"{path} is not shipped")
+        raise FileNotFoundError(f"{path} is not shipped")
     return granslepc.Packing.load(str(path))
 
 
 @functools.cache
 def model(n, friction):
-    """The linear model of a shipped packing. N = 14 frictionless: every grain has
-    fewer than 4 contacts, so the rattler rule would remove all; they are kept
-    (regularization 0: K exactly as linearized, here still positive definite)."""
-    kw = {}
-    if n == 14 and friction == "slip":
-        kw = dict(rattlers="keep", regularization=0.0)
-    return LinearModel.from_packing(packing(n), friction=friction,
-                                    damping=Damping("contact", 0.0), **kw)
+    """The linear model of a shipped packing (no grain of either is a rattler)."""
+    m = LinearModel.from_packing(packing(n), friction=friction, damping=Damping("contact", 0.0))
+    assert m.n_grains == n, f"rattlers removed from the shipped N = {n} packing"
+    return m
 
 
 def problem(n, friction, damping="contact", xi=0.0):
