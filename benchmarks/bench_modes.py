@@ -2,6 +2,7 @@
 
     python benchmarks/bench_modes.py            # N = 400 parts
     python benchmarks/bench_modes.py --large    # also the synthetic N ~ 1e4 packing
+    python benchmarks/bench_modes.py --no-dense # skip the all-modes case (scipy takes minutes)
 
 1. All modes of N = 400 frictionless (n = 1200, rattlers kept): granslepc's dense
    path vs scipy.linalg.eig on the (real, lambda-form) companion pencil, vectors
@@ -99,9 +100,22 @@ def bench_target(model, label, nev=50, tol=1e-10):
     w, V = spla.eigs(A, k=nev, M=E, sigma=target, OPinv=op, tol=tol)
     t_sp = time.perf_counter() - t
     eta_sp = eta_of(prob, w, V)
-    print(f"  granslepc PEP {t_gs:7.2f} s  max eta {ms.backward_error.max():.1e}"
+    print(f"  granslepc PEP tol {tol:.0e} {t_gs:7.2f} s  max eta {ms.backward_error.max():.1e}"
           f" | scipy eigs {t_sp:7.2f} s  max eta {eta_sp.max():.1e}"
           f" | speed-up {t_sp / t_gs:.1f}x")
+    # The same comparison at a backward error at least as small as ARPACK's: tighten the
+    # PEP tolerance until it gets there (or report that it does not).
+    for tight in (1e-12, 1e-14):
+        t = time.perf_counter()
+        ms = solve_modes(prob, nev=nev, target=target * prob.frequency_unit, method="pep",
+                         tol=tight, on_inaccurate="flag")
+        t_tight = time.perf_counter() - t
+        eta = ms.backward_error.max()
+        print(f"  granslepc PEP tol {tight:.0e} {t_tight:7.2f} s  max eta {eta:.1e}"
+              f" | speed-up {t_sp / t_tight:.1f}x at eta ratio {eta / eta_sp.max():.1f}"
+              f" (<= 1 means as accurate as ARPACK)")
+        if eta <= eta_sp.max():
+            break
     return prob, target
 
 
@@ -126,11 +140,11 @@ def bench_types(prob, target, nev=50):
         print(row, flush=True)
 
 
-def main(large=False):
+def main(large=False, dense=True):
     pk = granslepc.Packing.load(str(DATA / "packing_N400.h5"))
-    slip = LinearModel.from_packing(pk, friction="slip", rattlers="keep", regularization=0.0,
-                                    damping=Damping("contact", 2e-7))
-    bench_dense(slip)
+    if dense:
+        slip = LinearModel.from_packing(pk, friction="slip", damping=Damping("contact", 2e-7))
+        bench_dense(slip)
     stick = LinearModel.from_packing(pk, friction="stick", damping=Damping("contact", 2e-7))
     prob, target = bench_target(stick, "N = 400 frictional")
     if large:
@@ -147,4 +161,7 @@ def main(large=False):
 
 
 if __name__ == "__main__":
-    main(large="--large" in sys.argv)
+    unknown = set(sys.argv[1:]) - {"--large", "--no-dense"}
+    if unknown:
+        sys.exit(f"usage: {sys.argv[0]} [--large] [--no-dense]  (unknown: {' '.join(unknown)})")
+    main(large="--large" in sys.argv, dense="--no-dense" not in sys.argv)

@@ -79,3 +79,16 @@ def test_readme_main_command():
     res = subprocess.run(["make", "-s", "main"], cwd=ROOT, capture_output=True, text=True)
     assert res.returncode == 0, res.stdout + res.stderr
     assert "400 mobile" in res.stdout
+
+
+def test_pack_writes_a_settled_packing_with_progress(tmp_path):
+    out = tmp_path / "p14.h5"
+    res = run("pack", "--grains", "14", "--seed", "3", "--out", str(out),
+              "--progress-interval", "0")
+    assert res.returncode == 0, res.stderr
+    for stage in ("insert", "settle", "done"):
+        assert stage in res.stderr
+    p = granslepc.Packing.load(out)
+    assert p.n_mobile == 14 and p.metadata["seed"] == 3
+    assert p.metadata["max_unbalanced"] <= p.metadata["equilibrium_tolerance"]
+    assert [f.name for f in tmp_path.iterdir()] == ["p14.h5"]
