@@ -36,6 +36,7 @@ from scipy.spatial import cKDTree
 
 from .errors import InputError
 from .grains import Grains
+from .packing import readonly_copy
 
 __all__ = ["ContactNetwork", "MOBILE_MOBILE", "MOBILE_WALL", "WALL_WALL",
            "MAX_RELATIVE_OVERLAP", "normalize_friction"]
@@ -71,12 +72,6 @@ def normalize_friction(friction) -> str:
         return friction
     raise InputError(f"unknown friction {friction!r}: use 'slip' (frictionless, 3 dof per "
                      f"grain) or 'stick' (perfect stick, 6 dof per grain)")
-
-
-def _readonly(a, dtype=None):
-    a = np.array(a, dtype=dtype, copy=True)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,7 +120,7 @@ class ContactNetwork:
     def __post_init__(self):
         for name in ("pairs", "normals", "distances", "overlaps", "lever_arms", "shifts",
                      "kind", "radii", "fixed", "removed"):
-            object.__setattr__(self, name, _readonly(getattr(self, name)))
+            object.__setattr__(self, name, readonly_copy(getattr(self, name)))
 
     # -- construction ------------------------------------------------------
     @classmethod

@@ -17,8 +17,9 @@ from .grains import Grains
 __all__ = ["Packing"]
 
 
-def _readonly(a):
-    a = np.array(a, copy=True)
+def readonly_copy(a, dtype=None) -> np.ndarray:
+    """A read-only copy of ``a`` (the arrays of frozen data objects)."""
+    a = np.array(a, dtype=dtype, copy=True)
     a.setflags(write=False)
     return a
 
@@ -118,12 +119,12 @@ class Packing:
                 raise InputError(f"Packing.metadata[{k!r}] must be str/int/float/bool, "
                                  f"got {type(v).__name__}")
 
-        set_(self, "positions", _readonly(pos))
-        set_(self, "radii", _readonly(radii))
-        set_(self, "fixed", _readonly(fixed))
-        set_(self, "box", _readonly(box))
-        set_(self, "periodic", _readonly(periodic))
-        set_(self, "gravity", _readonly(gravity))
+        set_(self, "positions", readonly_copy(pos))
+        set_(self, "radii", readonly_copy(radii))
+        set_(self, "fixed", readonly_copy(fixed))
+        set_(self, "box", readonly_copy(box))
+        set_(self, "periodic", readonly_copy(periodic))
+        set_(self, "gravity", readonly_copy(gravity))
         set_(self, "metadata", MappingProxyType(meta))
 
     # -- derived quantities ------------------------------------------------
