@@ -16,6 +16,7 @@ main: setup
 	$(VENV)/bin/granslepc paper
 
 test: setup
+	$(VENV)/bin/ruff check granslepc tests drivers benchmarks
 	$(PYTEST) -q tests
 	$(MPIEXEC) $(PYTEST) -q -m mpi tests
 
