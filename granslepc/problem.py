@@ -373,6 +373,17 @@ class QuadraticEigenproblem:
         """
         return self.norms[1] / self.mass_min_eigenvalue
 
+    def depth_bound(self, a: float = 0.0) -> float:
+        """D with ``-D <= Im omega <= 0`` for every mode with ``Re omega >= a > 0``.
+
+        With m, b, k as in :attr:`damping_bound`, such a mode has
+        ``Im omega = -b/(2m)`` and ``|omega|^2 = k/m <= ||K||_2 / lambda_min(M)``, so
+        ``D = min(beta/2, sqrt(||K||_2 / lambda_min(M) - a^2))``: for heavy damping far
+        tighter than beta/2 alone. Collective.
+        """
+        top = self.norms[2] / self.mass_min_eigenvalue
+        return float(min(0.5 * self.damping_bound, np.sqrt(max(top - a * a, 0.0))))
+
     def to_scipy(self) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
         """``(M, B, K)`` as real scipy CSR matrices, gathered on every rank. Collective."""
         return tuple(sp.csr_matrix(self._gather(A).real) for A in (self.M, self.B, self.K))

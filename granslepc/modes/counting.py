@@ -15,7 +15,7 @@ Two counts, neither using the computed eigenpairs:
 
 ``contour`` (general damping)
     The argument principle: the number of zeros of ``det P`` inside a
-    rectangle ``[a, b] x [-beta/2 - h, h]`` is the winding number of
+    rectangle ``[a, b] x [-D - h, h]`` is the winding number of
     ``det P(z)`` along its boundary. Given a list of computed eigenvalues
     ``w_k`` the winding number of ``q(z) = det P(z) / prod_k (z - w_k)`` is
     counted instead and the ``w_k`` inside are added: the count is the same
@@ -23,10 +23,10 @@ Two counts, neither using the computed eigenpairs:
     and a few dozen boundary points resolve it, while the phase of ``det P``
     alone turns by 2 pi per enclosed mode (at least 16 points per mode). A mode
     missing from the list adds one 2 pi turn of q's phase, concentrated near
-    it, which the adaptive sampling resolves. ``beta = ||B||_2 / lambda_min(M)`` bounds
-    ``-Im omega`` times 2 for every mode with Re omega != 0 (see
-    ``QuadraticEigenproblem.damping_bound``), and no mode has Im omega > 0
-    when B and K are positive semidefinite, so the rectangle holds exactly the
+    it, which the adaptive sampling resolves. ``D`` bounds ``-Im omega`` for
+    every mode with Re omega >= a (``QuadraticEigenproblem.depth_bound``), and
+    no mode has Im omega > 0 when B and K are positive semidefinite, so the
+    rectangle holds exactly the
     window's modes. The phase of ``det P(z)`` comes from a sparse LU (SuperLU,
     rank 0) as the sum of the arguments of U's diagonal plus the permutation
     signs. The phase's rate along the boundary comes without any 2 pi
@@ -43,6 +43,12 @@ Two counts, neither using the computed eigenpairs:
     impossible. Valid when B, K
     are positive semidefinite and no eigenvalue lies within about 1e-9 |z| of
     the boundary (then the refinement cap is hit and an error names it).
+    Overdamped modes (on the imaginary axis) close to the left edge each turn
+    the phase there by about pi: a heavily damped problem can exhaust the
+    point budget, which is reported, never guessed.
+
+``overdamped_shift`` (a certificate that every mode is overdamped)
+    Proves, when it succeeds, that the window holds no mode at all.
 """
 
 from __future__ import annotations
@@ -54,7 +60,10 @@ import scipy.sparse.linalg as spla
 
 from ..errors import AccuracyError, InputError
 
-__all__ = ["inertia_count", "contour_count"]
+__all__ = ["inertia_count", "contour_count", "overdamped_shift", "DENSE_MAX"]
+
+#: The dense counts and certificates (LDL^T, Cholesky on rank 0) take n <= DENSE_MAX.
+DENSE_MAX = 8000
 
 
 def _below(K, M, s: float) -> int:
@@ -79,8 +88,8 @@ def inertia_count(M, K, xi: float, a: float, b: float) -> int:
 
     M, K : scipy sparse (n, n); 0 < a < b. See the module docstring.
     """
-    if K.shape[0] > 8000:
-        raise InputError("the inertia count is dense (n <= 8000); use the contour count")
+    if K.shape[0] > DENSE_MAX:
+        raise InputError(f"the inertia count is dense (n <= {DENSE_MAX}); use the contour count")
     if xi == 0:
         intervals = [(a * a, b * b)]
     else:
@@ -93,6 +102,49 @@ def inertia_count(M, K, xi: float, a: float, b: float) -> int:
         else:
             intervals = [(s(a, -1), s(b, -1)), (s(b, +1), s(a, +1))]
     return sum(_below(K, M, hi) - _below(K, M, lo) for lo, hi in intervals)
+
+
+def overdamped_shift(M, B, K, *, per_decade=2, decades=10):
+    """A certificate that every mode is overdamped: mu < 0 with ``Q(mu) < 0``, or None.
+
+    ``Q(mu) = mu^2 M + mu B + K`` is the lambda-form (``omega = i lambda``). If
+    ``-Q(mu)`` is positive definite for one real mu, the quadratic eigenproblem is
+    hyperbolic (Duffin's overdamping condition generalized, see Guo, Higham,
+    Tisseur 2009): all 2n eigenvalues lambda are real, so every omega lies on the
+    imaginary axis and no window ``a <= Re omega <= b`` (a > 0) holds a mode.
+
+    Candidates: ``mu = -beta 10^(-t)``, ``beta = ||B||_1 / min diag M``, t on a grid of
+    ``per_decade`` points per decade over ``decades`` decades (every fast root
+    lies within beta; the gap between the slow and fast roots is what is sought).
+    Each test is a dense Cholesky of ``-Q(mu) - tau I`` with
+    ``tau = gamma_(n+1) trace(-Q(mu))``, ``gamma_m = m u / (1 - m u)``: by
+    Demmel's bound for Cholesky the computed factor is exact for a perturbation
+    of 2-norm below tau, so success proves ``-Q(mu)`` positive definite.
+    Dense (n <= DENSE_MAX), on one process.
+    """
+    n = K.shape[0]
+    if n > DENSE_MAX:
+        return None
+    Md, Bd, Kd = (A.toarray() for A in (M, B, K))
+    mmin = float(np.min(np.diag(Md)))
+    beta = float(np.abs(Bd).sum(axis=0).max()) / mmin if mmin > 0 else 0.0
+    if not beta > 0:
+        return None  # no damping (or a singular mass): modes are not overdamped
+    u = np.finfo(float).eps / 2
+    gamma = (n + 1) * u / (1 - (n + 1) * u)
+    for t in np.arange(0.0, decades + 1e-9, 1.0 / per_decade):
+        mu = -beta * 10.0 ** (-t)
+        A = -(mu * mu * Md + mu * Bd + Kd)
+        tau = gamma * float(np.trace(A))
+        if tau < 0:
+            continue
+        A[np.diag_indices(n)] -= tau
+        try:
+            sla.cholesky(A, lower=True, overwrite_a=True, check_finite=False)
+        except sla.LinAlgError:
+            continue
+        return float(mu)
+    return None
 
 
 def _parity(perm: np.ndarray) -> int:
@@ -136,9 +188,12 @@ class Unresolved(AccuracyError):
     """
 
 
-def contour_count(M, B, K, a: float, b: float, beta: float, *, known=None,
+def contour_count(M, B, K, a: float, b: float, depth: float, *, known=None,
                   max_points=None) -> int:
-    """Number of eigenvalues in ``[a, b] x [-beta/2 - h, h]`` by the argument principle.
+    """Number of eigenvalues in ``[a, b] x [-depth - h, h]`` by the argument principle.
+
+    ``depth`` bounds ``-Im omega`` of every mode with Re omega in [a, b]
+    (``QuadraticEigenproblem.depth_bound(a)``).
 
     M, B, K : scipy sparse (n, n); problem units. ``known``: computed
     eigenvalues used to smooth the phase (module docstring); the result does
@@ -150,7 +205,7 @@ def contour_count(M, B, K, a: float, b: float, beta: float, *, known=None,
     if max_points is None:
         max_points = 1000 if known is not None else 20000
     h = 0.05 * (b - a) + 1e-3 * b
-    lo, hi = -0.5 * beta * (1 + 1e-6) - h, h
+    lo, hi = -depth * (1 + 1e-6) - h, h
     known = np.zeros(0, complex) if known is None else np.asarray(known, complex)
     inside = int(np.sum((known.real >= a) & (known.real <= b) & (known.imag >= lo)
                         & (known.imag <= hi)))

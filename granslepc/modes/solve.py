@@ -172,7 +172,7 @@ def _window_count(problem, a, b, how, known=None):
     mpi = problem.comm.tompi4py()
     if how == "auto":
         how = "inertia" if problem.xi is not None and problem.n <= 8000 else "contour"
-    beta = problem.damping_bound if how == "contour" else None
+    depth = problem.depth_bound(a) if how == "contour" else None
     result, error = None, None
     if mpi.rank == 0:
         try:
@@ -182,7 +182,7 @@ def _window_count(problem, a, b, how, known=None):
                 result = counting.inertia_count(M, K, problem.xi, a, b)
             elif how == "contour":
                 try:
-                    result = counting.contour_count(M, B, K, a, b, beta, known=known)
+                    result = counting.contour_count(M, B, K, a, b, depth, known=known)
                 except counting.Unresolved as exc:
                     if known is None:
                         raise
@@ -197,6 +197,22 @@ def _window_count(problem, a, b, how, known=None):
     if error is not None:
         raise error
     return {"method": how, "count": mpi.bcast(result, root=0)}
+
+
+def _overdamped(problem):
+    """The shift mu (problem units) proving every mode overdamped, or None. Collective."""
+    mpi = problem.comm.tompi4py()
+    M, B, K = problem.to_scipy()
+    mu, error = None, None
+    if mpi.rank == 0:
+        try:
+            mu = counting.overdamped_shift(M, B, K)
+        except Exception as exc:  # broadcast, so that every rank raises
+            error = exc
+    error = mpi.bcast(error, root=0)
+    if error is not None:
+        raise error
+    return mpi.bcast(mu, root=0)
 
 
 def _solve_away(solver, sigma, nev, tol, width):
@@ -225,10 +241,11 @@ def _pep_window(solver, problem, a, b, tol, nev_shift, rounds=3):
     the band, the shift is redone with twice the pairs. Each round that the
     count rejects doubles the pairs per shift; the second covers Im omega from 0
     down to twice the deepest seen, the third the whole strip
-    ``-beta/2 <= Im omega <= 0`` in which modes can lie.
+    ``-D <= Im omega <= 0`` in which modes can lie (D: ``problem.depth_bound(a)``).
     """
     ws, Xs = [], []
     n2 = 2 * problem.n
+    depth = problem.depth_bound(a)
     seen_lo = None
     for round_ in range(rounds):
         sigma = complex(a, 0.0)
@@ -236,12 +253,12 @@ def _pep_window(solver, problem, a, b, tol, nev_shift, rounds=3):
         if round_ == 1 and seen_lo is not None:
             # the count said modes are missing: cover from the real axis down to twice
             # the deepest Im omega seen
-            lo_im, hi_im = max(2 * seen_lo, -0.5 * problem.damping_bound), 0.0
+            lo_im, hi_im = max(2 * seen_lo, -depth), 0.0
             sigma = complex(a, 0.5 * lo_im)
         elif round_ > 0:
             # still missing: cover the whole strip that can hold modes,
-            # -beta/2 <= Im omega <= 0 (QuadraticEigenproblem.damping_bound)
-            lo_im, hi_im = -0.5 * problem.damping_bound, 0.0
+            # -depth <= Im omega <= 0 (QuadraticEigenproblem.depth_bound)
+            lo_im, hi_im = -depth, 0.0
             sigma = complex(a, 0.5 * lo_im)
         shifts = 0
         nev = nev_shift
@@ -358,6 +375,14 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
     how = str(manager.value("window_count", "auto"))
 
     def check_window(ms, known):
+        if len(ms) == 0 and how != "none":
+            mu = _overdamped(problem)
+            if mu is not None:
+                raise InputError(
+                    f"the window [{a * fu:.6g}, {b * fu:.6g}] rad/s holds no mode: every mode "
+                    "is overdamped (Re omega = 0), certified by a negative definite "
+                    f"mu^2 M + mu B + K at mu = {mu * fu:.6g} 1/s; lower the damping or "
+                    "ask for modes near a target on the imaginary axis")
         count = _window_count(problem, a, b, how, known)
         if len(ms) == 0 and (count is None or count["count"] == 0):
             raise InputError(f"the window [{a * fu:.6g}, {b * fu:.6g}] rad/s holds no mode"
@@ -392,7 +417,7 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
         try:
             if window is not None:
                 nev_shift = int(manager.value("window_nev", 40))
-                shifts = 0
+                shifts, found = 0, []
                 for omega, X, shifts in _pep_window(solver, problem, a, b, tol,  # noqa: B007
                                                     nev_shift):
                     omega, X = merge_duplicates(problem, omega, X, tol)
@@ -401,15 +426,21 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
                                   on_inaccurate=on_inaccurate, select=in_window)
                     if check_window(ms, omega):
                         break
+                    found.append(len(ms))
                     log.info("window: %d modes found, count %d; more pairs per shift",
                              len(ms), ms.count["count"])
-                else:
-                    c = ms.count["count"]
+                    if ms.count["count"] < 0 and len(found) > 1 and found[-1] == found[-2]:
+                        # the count cannot be resolved and a wider search added nothing:
+                        # more rounds would only repeat it
+                        break
+                c = ms.count["count"] if ms.count is not None else None
+                if c is not None and c != len(ms):
                     said = "could not be resolved" if c < 0 else f"is {c}"
                     raise AccuracyError(
                         f"window [{a * fu:.6g}, {b * fu:.6g}] rad/s: found {len(ms)} modes "
                         f"but the {ms.count['method']} count {said}; raise window_nev "
-                        f"(now {nev_shift}), move the window ends, or use method='dense'")
+                        f"(now {nev_shift}), move the window ends, or use method='dense'"
+                        + (f" (n = {problem.n} here)" if c < 0 else ""))
                 if ms.count is not None:
                     ms.count["shifts"] = shifts
             else:

@@ -1,9 +1,11 @@
 """Windows in Re omega: the PEP's modes equal the dense path's, and the count agrees."""
 
 import numpy as np
+import pytest
 from mode_cases import match, problem, undamped
 
-from granslepc.modes import solve_modes
+from granslepc.errors import AccuracyError, InputError
+from granslepc.modes import counting, solve_modes
 
 
 def test_window_n400_contact_damping_matches_dense():
@@ -45,3 +47,63 @@ def test_window_proportional_inertia_count():
     assert win.count == {"method": "contour", "count": 30, "found": 30,
                          "shifts": win.count["shifts"]}
     assert fu > 0
+
+
+def test_overdamped_certificate_exact_for_proportional_damping():
+    """A certificate exists iff every mode is overdamped (xi w0 > 2 for the lowest w0).
+
+    With B = xi K the lowest mode's two roots on the imaginary axis are
+    lambda = w0 (zeta -+ sqrt(zeta^2 - 1)), zeta = xi w0 / 2; they bound the gap
+    in which Q(mu) < 0, so mu must lie strictly between them.
+    """
+    for n, friction in ((14, "stick"), (400, "slip")):
+        w0 = undamped(n, friction)
+        lowest = w0[w0 > 1e-6 * w0[-1]][0]
+        tu = problem(n, friction).model.time_unit
+        over = problem(n, friction, "proportional", 1.5 * 2 / lowest * tu)
+        M, B, K = over.to_scipy()
+        mu = counting.overdamped_shift(M, B, K)
+        assert mu is not None
+        zeta = 1.5
+        slow, fast = lowest * (zeta - np.sqrt(zeta**2 - 1)), lowest * (zeta + np.sqrt(zeta**2 - 1))
+        assert slow < -mu < fast
+        # one mode underdamped (the lowest, at 0.99 of its critical damping): no
+        # certificate can exist, since Q(mu) < 0 forces every eigenvalue onto the axis
+        under = problem(n, friction, "proportional", 0.99 * 2 / lowest * tu)
+        assert counting.overdamped_shift(*under.to_scipy()) is None
+
+
+def test_depth_bound_holds_for_every_mode():
+    p = problem(14, "stick", "contact", 2e-6)
+    dense = solve_modes(p, method="dense")
+    w = dense.omega / p.frequency_unit
+    assert np.any(w.real > 0)
+    for a in (0.0, 0.3 * w.real.max(), 0.9 * w.real.max()):
+        sel = w.real >= max(a, 1e-12)
+        assert np.all(-w.imag[sel] <= p.depth_bound(a) * (1 + 1e-12))
+    assert p.depth_bound(0.0) <= 0.5 * p.damping_bound
+
+
+def test_window_in_an_overdamped_problem_fails_fast_with_the_reason():
+    # frictional N = 400 with contact damping 0.08 ms: every mode is overdamped
+    # (the lowest stick omega_n0 is 3.5e4 rad/s); this window once ran for minutes
+    p = problem(400, "stick", "contact", 8e-5)
+    with pytest.raises(InputError, match="every mode is overdamped"):
+        solve_modes(p, window=(6e3, 7e3), method="pep")
+
+
+def test_unresolved_count_stops_when_a_wider_search_adds_nothing(monkeypatch):
+    w0 = undamped(14, "stick")
+    p = problem(14, "stick", "contact", 0.3 * 2 / w0[-1] * problem(14, "stick").model.time_unit)
+    fu = p.frequency_unit
+    calls = []
+
+    def unresolved(*args, **kwargs):
+        calls.append(1)
+        raise counting.Unresolved("forced")
+
+    monkeypatch.setattr(counting, "contour_count", unresolved)
+    with pytest.raises(AccuracyError, match="could not be resolved"):
+        solve_modes(p, window=(0.2 * w0[-1] * fu, 0.4 * w0[-1] * fu), method="pep",
+                    solver_parameters={"window_nev": 8, "window_count": "contour"})
+    assert len(calls) == 2  # the second round found the same modes: no third round
