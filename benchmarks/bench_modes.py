@@ -23,7 +23,7 @@ import scipy.sparse.linalg as spla
 
 import granslepc
 from granslepc.model import Damping, LinearModel
-from granslepc.modes import PEP_TYPES, backward_errors, solve_modes
+from granslepc.modes import PEP_TYPES, backward_errors, damped_estimate, solve_modes, undamped_modes
 from granslepc.problem import QuadraticEigenproblem
 
 DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
@@ -84,12 +84,26 @@ def bench_dense(model):
               f"eta ratio {eta_sp.max() / ms.backward_error.max():.0f}")
 
 
+def cloud_target(prob, w0=0.707):
+    """A target on the cloud of damped modes (reduced units).
+
+    The damped estimate (granslepc.modes.damped_estimate) of the undamped mode
+    nearest w0: a real target above heavily damped modes puts the 50 wanted
+    ones in a thin annulus around it and converges slowly for every Krylov
+    method (ARPACK alike).
+    """
+    fu = prob.frequency_unit
+    _, X = undamped_modes(prob, nev=1, target=w0 * fu)
+    return complex(damped_estimate(prob, X[:, :1])[0]) / fu
+
+
 def bench_target(model, label, nev=50, tol=1e-10):
     prob = QuadraticEigenproblem.from_model(model)
     M, B, K = prob.to_scipy()
-    w0 = spla.eigsh(K, k=1, M=M, sigma=0.5, return_eigenvectors=False)
-    target = complex(np.sqrt(abs(w0[0])) * 1.01, 0.0)
-    print(f"== {nev} modes nearest {target.real:.3g} (reduced), {label} (n = {prob.n})")
+    t = time.perf_counter()
+    target = cloud_target(prob)
+    print(f"== {nev} modes nearest {target:.3g} (reduced), {label} (n = {prob.n}); "
+          f"target chosen in {time.perf_counter() - t:.1f} s")
     t = time.perf_counter()
     ms = solve_modes(prob, nev=nev, target=target * prob.frequency_unit, method="pep", tol=tol)
     t_gs = time.perf_counter() - t

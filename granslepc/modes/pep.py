@@ -105,7 +105,9 @@ class PEPSolver:
         pep.setProblemType(SLEPc.PEP.ProblemType.HERMITIAN if lam_form
                            else SLEPc.PEP.ProblemType.GENERAL)
         n = prob.n
-        ncv = min(2 * n, max(2 * nev + 1, nev + 15))
+        # 3 nev: on the synthetic 1e4-grain problem (n = 55674, 50 pairs, tol 1e-12)
+        # 151 took 3 restarts and 69 s where 101 took 8 and 99 s (MUMPS solves dominate)
+        ncv = min(2 * n, max(3 * nev, nev + 15))
         pep.setDimensions(nev=nev, ncv=ncv, mpd=ncv)
         pep.setTolerances(tol=tol, max_it=max_it)
         pep.setConvergenceTest(SLEPc.PEP.Conv.REL)
@@ -198,7 +200,8 @@ class PEPSolver:
                 f"SLEPc PEP ({pep.getType()}) converged {nconv} of {nev} eigenpairs near "
                 f"{target:.6g} in {its} iterations (reason {reason}); raise "
                 f"-{self.options.prefix}pep_max_it (now {max_it}) or "
-                f"-{self.options.prefix}pep_ncv, or loosen tol (now {tol:.1e})")
+                f"-{self.options.prefix}pep_ncv, or loosen the tolerance (SLEPc tol now "
+                f"{tol:.1e})")
         omega = np.empty(nconv, dtype=complex)
         r0, r1 = prob.ownership_range
         X = np.empty((r1 - r0, nconv), dtype=complex)

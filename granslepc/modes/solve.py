@@ -10,7 +10,11 @@ Three ways to ask (frequencies in SI rad/s):
   ``method="auto"`` when n <= DENSE_AUTO_MAX.
 
 Every returned pair has backward error ``eta <= max(tol / 100, 64 eps)``
-(:mod:`granslepc.modes.refine`); pairs that miss it after SLEPc, or whose
+(:mod:`granslepc.modes.refine`). SLEPc itself is asked for that tolerance: a
+Krylov method converges geometrically, so the extra digits cost a restart or
+two, while refining a pair afterwards costs an LU per Newton step (on the
+synthetic 1e4-grain problem, 50 pairs at SLEPc tol 1e-10 had eta up to 7e-12,
+and each LU of P(w) there takes 4-6 s). Pairs that miss it after SLEPc, or whose
 first-order relative error bound ``kappa eta`` (kappa: the eigenvalue's
 condition number, ``ModeSet.condition``) exceeds ``tol``, are refined by Newton
 steps. A pair that still misses the backward error raises
@@ -41,6 +45,9 @@ log = logging.getLogger(__name__)
 
 #: method="auto" solves problems with at most this many dofs densely.
 DENSE_AUTO_MAX = 200
+#: A window whose independent count cannot be resolved is solved densely by
+#: method="auto" up to this many dofs (N = 400 frictional, n = 2400: about 25 s).
+DENSE_FALLBACK_MAX = 3000
 #: |omega| <= ZERO_TOL sqrt(||K||/||M||) counts as a zero mode. A double zero
 #: (K x = B x = 0, a Jordan block) is computed to ~sqrt(eps) relative.
 ZERO_TOL = 1e-6
@@ -263,7 +270,7 @@ def _pep_window(solver, problem, a, b, tol, nev_shift, rounds=3):
         shifts = 0
         nev = nev_shift
         while True:
-            w, X = _solve_away(solver, sigma, min(nev, n2), tol, b - a)
+            w, X = _solve_away(solver, sigma, min(nev, n2), accepted_error(tol), b - a)
             w, X = to_half(w, X)
             ws.append(w)
             Xs.append(X)
@@ -366,6 +373,7 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
                              "modes on Re omega = 0 (overdamped, zero) are not counted "
                              "by a window")
         a, b = a / fu, b / fu
+    asked = method
     if method == "auto":
         method = "dense" if problem.n <= DENSE_AUTO_MAX or (window is None and nev is None) \
             else "pep"
@@ -396,7 +404,7 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
     def in_window(w):
         return np.flatnonzero((w.real >= a) & (w.real <= b))
 
-    if method == "dense":
+    def dense():
         omega, X = dense_modes(problem, vectors=True)
         select = None
         if window is not None:
@@ -409,15 +417,22 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
         ms = finalize(problem, omega, X, method="dense", tol=tol, vectors=vectors,
                       options={}, on_inaccurate=on_inaccurate, count=count, select=select)
         if window is not None and not check_window(ms, to_half(omega, None)[0]):
+            c = ms.count["count"]
             raise AccuracyError(f"window: the dense path found {len(ms)} modes but the "
-                                f"{ms.count['method']} count is {ms.count['count']}")
+                                f"{ms.count['method']} count "
+                                + ("could not be resolved; move the window ends slightly"
+                                   if c < 0 else f"is {c}"))
+        return ms
+
+    if method == "dense":
+        ms = dense()
     else:
         solver = PEPSolver(problem, options_prefix=manager.prefix,
                            solver_parameters=manager.parameters)
         try:
             if window is not None:
                 nev_shift = int(manager.value("window_nev", 40))
-                shifts, found = 0, []
+                shifts = 0
                 for omega, X, shifts in _pep_window(solver, problem, a, b, tol,  # noqa: B007
                                                     nev_shift):
                     omega, X = merge_duplicates(problem, omega, X, tol)
@@ -426,29 +441,37 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
                                   on_inaccurate=on_inaccurate, select=in_window)
                     if check_window(ms, omega):
                         break
-                    found.append(len(ms))
+                    if ms.count["count"] < 0:
+                        # the count's point budget ran out: an eigenvalue near the
+                        # window's edge, or many overdamped modes beside its left edge.
+                        # More pairs per shift do not change that
+                        break
                     log.info("window: %d modes found, count %d; more pairs per shift",
                              len(ms), ms.count["count"])
-                    if ms.count["count"] < 0 and len(found) > 1 and found[-1] == found[-2]:
-                        # the count cannot be resolved and a wider search added nothing:
-                        # more rounds would only repeat it
-                        break
                 c = ms.count["count"] if ms.count is not None else None
-                if c is not None and c != len(ms):
+                if c is not None and c < 0 and asked == "auto" and \
+                        problem.n <= DENSE_FALLBACK_MAX:
+                    log.warning("window [%.6g, %.6g] rad/s: the independent count of the PEP's "
+                                "%d modes could not be resolved; solving densely (n = %d)",
+                                a * fu, b * fu, len(ms), problem.n)
+                    ms = dense()
+                elif c is not None and c != len(ms):
                     said = "could not be resolved" if c < 0 else f"is {c}"
                     raise AccuracyError(
                         f"window [{a * fu:.6g}, {b * fu:.6g}] rad/s: found {len(ms)} modes "
-                        f"but the {ms.count['method']} count {said}; raise window_nev "
-                        f"(now {nev_shift}), move the window ends, or use method='dense'"
-                        + (f" (n = {problem.n} here)" if c < 0 else ""))
-                if ms.count is not None:
+                        f"but the {ms.count['method']} count {said}; "
+                        + ("move the window ends slightly, or use method='dense' "
+                           f"(n = {problem.n} here)" if c < 0 else
+                           f"raise window_nev (now {nev_shift}) or move the window ends"))
+                elif ms.count is not None:
                     ms.count["shifts"] = shifts
             else:
                 t = complex(target) / fu
                 t = -np.conj(t) if t.real < 0 else t
                 ask = nev
                 for _ in range(3):
-                    omega, X = solver.solve(t, min(ask, problem.n * 2), tol=tol)
+                    omega, X = solver.solve(t, min(ask, problem.n * 2),
+                                            tol=accepted_error(tol))
                     omega, X = merge_duplicates(problem, *to_half(omega, X), tol)
                     if len(omega) >= nev:
                         break

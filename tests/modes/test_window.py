@@ -92,18 +92,32 @@ def test_window_in_an_overdamped_problem_fails_fast_with_the_reason():
         solve_modes(p, window=(6e3, 7e3), method="pep")
 
 
-def test_unresolved_count_stops_when_a_wider_search_adds_nothing(monkeypatch):
+def test_unresolved_count_stops_at_once_or_falls_back_to_dense(monkeypatch):
+    calls = []
+    real = counting.contour_count
+
+    def unresolved_first(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 1:
+            raise counting.Unresolved("forced")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(counting, "contour_count", unresolved_first)
     w0 = undamped(14, "stick")
     p = problem(14, "stick", "contact", 0.3 * 2 / w0[-1] * problem(14, "stick").model.time_unit)
     fu = p.frequency_unit
-    calls = []
-
-    def unresolved(*args, **kwargs):
-        calls.append(1)
-        raise counting.Unresolved("forced")
-
-    monkeypatch.setattr(counting, "contour_count", unresolved)
-    with pytest.raises(AccuracyError, match="could not be resolved"):
+    # asked for the PEP: no further rounds (more pairs per shift cannot resolve it)
+    with pytest.raises(AccuracyError, match="could not be resolved.*method='dense'"):
         solve_modes(p, window=(0.2 * w0[-1] * fu, 0.4 * w0[-1] * fu), method="pep",
                     solver_parameters={"window_nev": 8, "window_count": "contour"})
-    assert len(calls) == 2  # the second round found the same modes: no third round
+    assert len(calls) == 1
+    # method="auto" on a problem above DENSE_AUTO_MAX: solved densely instead, and the
+    # dense path's count (with every eigenvalue known) resolves
+    calls.clear()
+    w0 = undamped(400, "slip")
+    p = problem(400, "slip", "contact", 0.3 * 2 / w0[-1] * problem(400, "slip").model.time_unit)
+    fu = p.frequency_unit
+    a, b = 0.2 * w0[-1] * fu, 0.25 * w0[-1] * fu
+    ms = solve_modes(p, window=(a, b))
+    assert ms.method == "dense" and len(calls) == 2
+    assert ms.count["count"] == len(ms) > 0

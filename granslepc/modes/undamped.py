@@ -1,0 +1,129 @@
+"""Undamped modes (K, M) by SLEPc, and the damped frequency each one predicts.
+
+``undamped_modes`` solves ``K x = omega_0^2 M x`` (a Hermitian-definite
+pencil: SLEPc EPS, GHEP, shift-and-invert at ``omega_0^2`` with MUMPS) for
+the modes nearest a frequency: the sparse counterpart of
+``QuadraticEigenproblem.undamped_frequencies``. ``damped_estimate`` turns an
+undamped pair into a guess of the damped mode it continues into: the root of
+the scalar quadratic ``m w^2 + i b w - k = 0`` (``m = x^T M x``, ``b = x^T B x``,
+``k = x^T K x``) with Re w >= 0, exact when x is also an eigenvector of B (e.g.
+proportional damping, PHYSICS.md 5) and first order in B otherwise. Good
+targets and starting points for the damped solve (a shift on the cloud of
+damped modes, not on the real axis above it, converges in a few restarts).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+
+from .._petsc import PETSc, SLEPc
+from ..errors import ConvergenceError, InputError
+from .options import OptionsManager
+from .refine import local_dense
+
+__all__ = ["undamped_modes", "damped_estimate"]
+
+
+def undamped_modes(problem, *, nev, target, tol=1e-10, options_prefix="gs_undamped_",
+                   solver_parameters=None):
+    """The ``nev`` undamped modes with omega_0 nearest ``target`` (rad/s).
+
+    Returns
+    -------
+    omega0 : (k,) float, rad/s, ascending (k >= nev converged pairs, nearest first kept)
+    X_local : (n_local, k) complex, M-orthonormal columns (local rows)
+
+    Collective on problem.comm.
+    """
+    if not 1 <= nev <= problem.n:
+        raise InputError(f"nev must be in [1, n = {problem.n}], got {nev!r}")
+    t = float(target) / problem.frequency_unit
+    if not (np.isfinite(t) and t >= 0):
+        raise InputError(f"target must be a frequency >= 0 rad/s, got {target!r}")
+    manager = OptionsManager(solver_parameters, options_prefix)
+    eps = SLEPc.EPS().create(problem.comm)
+    try:
+        eps.setOptionsPrefix(manager.prefix)
+        eps.setOperators(problem.K, problem.M)
+        eps.setProblemType(SLEPc.EPS.ProblemType.GHEP)
+        eps.setType(SLEPc.EPS.Type.KRYLOVSCHUR)
+        ncv = min(problem.n, max(2 * nev + 1, nev + 15))
+        eps.setDimensions(nev=nev, ncv=ncv, mpd=ncv)
+        eps.setTolerances(tol=tol, max_it=max(100, 10 * nev))
+        eps.setConvergenceTest(SLEPc.EPS.Conv.REL)
+        # a shift exactly on a zero mode (t = 0 with rattlers) would make K - s M
+        # singular: keep it a hair away
+        nM, _, nK = problem.norms
+        s = t * t if t > 0 else -1e-8 * nK / nM
+        eps.setTarget(s)
+        eps.setWhichEigenpairs(SLEPc.EPS.Which.TARGET_MAGNITUDE)
+        st = eps.getST()
+        st.setType(SLEPc.ST.Type.SINVERT)
+        ksp = st.getKSP()
+        ksp.setType(PETSc.KSP.Type.PREONLY)
+        ksp.getPC().setType(PETSc.PC.Type.LU)
+        ksp.getPC().setFactorSolverType("mumps")
+        with manager.inserted_options():
+            eps.setFromOptions()
+            eps.solve()
+        nconv = eps.getConverged()
+        if nconv < nev:
+            raise ConvergenceError(
+                f"undamped EPS converged {nconv} of {nev} pairs near {target!r} rad/s; raise "
+                f"-{manager.prefix}eps_max_it or -{manager.prefix}eps_ncv")
+        r0, r1 = problem.ownership_range
+        X = np.empty((r1 - r0, nconv), complex)
+        xr = problem.M.createVecRight()
+        for i in range(nconv):
+            eps.getEigenpair(i, xr)
+            X[:, i] = xr.getArray()
+        xr.destroy()
+    finally:
+        eps.destroy()
+    # Rayleigh-Ritz in the converged space: M-orthonormal vectors (SLEPc returns
+    # unit 2-norm ones), multiple eigenvalues included
+    mpi = problem.comm.tompi4py()
+    Xm = local_dense(problem, X)
+    G, H = (_gram(problem.M if A == "M" else problem.K, Xm, X, mpi) for A in ("M", "K"))
+    Xm.destroy()
+    w2, C = sla.eigh(H, G)
+    X = X @ C
+    omega0 = np.sqrt(np.clip(w2, 0.0, None))
+    keep = np.argsort(np.abs(omega0 - t), kind="stable")[:nev]
+    keep = keep[np.argsort(omega0[keep], kind="stable")]
+    return omega0[keep] * problem.frequency_unit, X[:, keep]
+
+
+def _gram(A, Xm, X_local, mpi):
+    """X^H A X (k, k), Hermitian, from the distributed X. Collective."""
+    Y = A.matMult(Xm)
+    G = mpi.allreduce(X_local.conj().T @ np.array(Y.getDenseArray()))
+    Y.destroy()
+    return 0.5 * (G + G.conj().T)
+
+
+def damped_estimate(problem, X_local) -> np.ndarray:
+    """Root with Re w >= 0 of ``m w^2 + i b w - k = 0`` per column of X (rad/s).
+
+    Overdamped columns (``b^2 > 4 m k``) give the root on the imaginary axis
+    nearer the origin (the slow one, -i (b - sqrt(b^2 - 4mk)) / (2m)).
+    Collective.
+    """
+    X_local = np.asarray(X_local, complex)
+    if X_local.ndim == 1:
+        X_local = X_local[:, None]
+    mpi = problem.comm.tompi4py()
+    Xm = local_dense(problem, X_local)
+    quad = []
+    for A in (problem.M, problem.B, problem.K):
+        Y = A.matMult(Xm)
+        AX = np.array(Y.getDenseArray())
+        Y.destroy()
+        quad.append(mpi.allreduce(np.sum(np.conj(X_local) * AX, axis=0)).real)
+    Xm.destroy()
+    m, b, k = quad
+    disc = 4 * m * k - b * b
+    root = np.where(disc >= 0, np.sqrt(np.abs(disc)) - 1j * b,
+                    -1j * (b - np.sqrt(np.abs(disc)))) / (2 * m)
+    return root * problem.frequency_unit

@@ -1,0 +1,76 @@
+"""Sparse undamped modes and the damped frequency each one predicts."""
+
+import numpy as np
+import pytest
+from mode_cases import EPS, exact_proportional, problem, undamped
+
+from granslepc.errors import InputError
+from granslepc.modes import damped_estimate, solve_modes, undamped_modes
+
+
+@pytest.mark.parametrize("n, friction", [(14, "stick"), (400, "slip")])
+def test_undamped_modes_match_dense_eigh(n, friction):
+    p = problem(n, friction)
+    fu = p.frequency_unit
+    w0 = undamped(n, friction)
+    k = 10
+    mid = len(w0) // 2
+    omega0, X = undamped_modes(p, nev=k, target=w0[mid] * fu)
+    assert len(omega0) == k and X.shape == (p.n, k)
+    # the k exact omega_0 nearest the target
+    ref = np.sort(w0[np.argsort(np.abs(w0 - w0[mid]), kind="stable")[:k]])
+    # omega_0^2 to 1e-10 relative (SLEPc tol; eigh is backward stable): omega_0 to half that
+    np.testing.assert_allclose(omega0 / fu, ref, rtol=1e-10)
+    M = p.to_scipy()[0]
+    G = X.conj().T @ (M @ X)
+    np.testing.assert_allclose(G, np.eye(k), atol=1e-8)
+
+
+def test_damped_estimate_is_exact_for_proportional_damping():
+    w0 = undamped(400, "slip")
+    tu = problem(400, "slip").model.time_unit
+    xi = 0.5 * 2 / w0[-1]  # every mode underdamped, the top one at half its xi_c
+    p = problem(400, "slip", "proportional", xi * tu)
+    fu = p.frequency_unit
+    omega0, X = undamped_modes(p, nev=6, target=w0[-1] * fu)  # the top (most damped) six
+    est = damped_estimate(p, X) / fu
+    # the Rayleigh quotients are exact to second order in the vectors' error:
+    # what is left is eigh's (reference_error: 2 n eps at the top)
+    exact, _ = exact_proportional(omega0 / fu, xi)
+    np.testing.assert_allclose(est, exact, rtol=1e-10)
+    # overdamped (every mode of N = 14 at 3 xi_c of its top one): the slow root,
+    # on the imaginary axis
+    top = undamped(14, "stick")[-1]
+    xi2 = 3 * 2 / top
+    p2 = problem(14, "stick", "proportional", xi2 * problem(14, "stick").model.time_unit)
+    fu2 = p2.frequency_unit
+    w, X2 = undamped_modes(p2, nev=1, target=top * fu2)
+    e2 = damped_estimate(p2, X2)[0] / fu2
+    slow, _ = exact_proportional(w / fu2, xi2)
+    assert e2.real == 0 and e2.imag < 0
+    np.testing.assert_allclose(e2, slow[0], rtol=1e-10)
+
+
+def test_damped_estimate_is_first_order_for_contact_damping():
+    """The estimate's error shrinks with the square of the damping."""
+    w0 = undamped(400, "stick")
+    tu = problem(400, "stick").model.time_unit
+    errors = []
+    for scale in (0.02, 0.01):
+        p = problem(400, "stick", "contact", scale * 2 / w0[0] * tu)
+        fu = p.frequency_unit
+        target = w0[0] * fu
+        _, X = undamped_modes(p, nev=1, target=target)
+        est = damped_estimate(p, X)[0]
+        exact = solve_modes(p, nev=1, target=est, method="pep").omega[0]
+        errors.append(abs(est - exact) / abs(exact))
+    assert errors[1] > 100 * EPS
+    assert 3.0 < errors[0] / errors[1] < 5.0
+
+
+def test_undamped_bad_requests():
+    p = problem(14, "stick")
+    with pytest.raises(InputError, match="nev"):
+        undamped_modes(p, nev=p.n + 1, target=1.0)
+    with pytest.raises(InputError, match="target"):
+        undamped_modes(p, nev=2, target=-1.0)
