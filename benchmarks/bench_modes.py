@@ -7,8 +7,9 @@
 1. All modes of N = 400 frictionless (n = 1200, rattlers kept): granslepc's dense
    path vs scipy.linalg.eig on the (real, lambda-form) companion pencil, vectors
    included, on the reduced and on the badly scaled SI matrices.
-2. 50 modes nearest a target: granslepc's PEP vs scipy.sparse.linalg.eigs (ARPACK,
-   shift-invert with splu) on the linearization, same tolerance.
+2. 50 modes nearest a target on the cloud of damped modes: granslepc's PEP vs
+   scipy.sparse.linalg.eigs (ARPACK, shift-invert on the linearization, applied
+   through one splu of P(sigma)), same tolerance.
 3. Time and max backward error per PEP type at tol 1e-6 ... 1e-12.
 """
 
@@ -39,6 +40,25 @@ def companion(M, B, K):
     A = sp.bmat([[-1j * B, K], [eye, None]], format="csc")
     E = sp.bmat([[M, None], [None, eye]], format="csc")
     return A, E
+
+
+def companion_inverse(M, B, K, sigma):
+    """(A - sigma E)^-1 of :func:`companion` as a LinearOperator, through one splu of P(sigma).
+
+    Block elimination: for [r1, r2], y2 = -P(sigma)^-1 (r1 + (iB + sigma M) r2) and
+    y1 = r2 + sigma y2, P(sigma) = sigma^2 M + i sigma B - K. An n x n LU instead of
+    the 2n x 2n companion's (whose fill took minutes and gigabytes at n = 55674).
+    """
+    n = M.shape[0]
+    lu = spla.splu(sp.csc_matrix(sigma * sigma * M + 1j * sigma * B - K))
+    C = (1j * B + sigma * M).tocsr()
+
+    def apply(r):
+        r = np.asarray(r).ravel()
+        y2 = -lu.solve(r[:n] + C @ r[n:])
+        return np.concatenate([r[n:] + sigma * y2, y2])
+
+    return spla.LinearOperator((2 * n, 2 * n), matvec=apply, dtype=complex)
 
 
 def companion_real(M, B, K):
@@ -101,40 +121,57 @@ def bench_target(model, label, nev=50, tol=1e-10):
     prob = QuadraticEigenproblem.from_model(model)
     M, B, K = prob.to_scipy()
     t = time.perf_counter()
+    _ = prob.norms  # once per problem (scaling, backward errors); reused by every solve
+    t_norms = time.perf_counter() - t
+    t = time.perf_counter()
     target = cloud_target(prob)
     print(f"== {nev} modes nearest {target:.3g} (reduced), {label} (n = {prob.n}); "
-          f"target chosen in {time.perf_counter() - t:.1f} s")
+          f"target chosen in {time.perf_counter() - t:.1f} s, norms {t_norms:.1f} s "
+          "(both outside the timings)")
     t = time.perf_counter()
     ms = solve_modes(prob, nev=nev, target=target * prob.frequency_unit, method="pep", tol=tol)
     t_gs = time.perf_counter() - t
+    print(f"  granslepc PEP tol {tol:.0e} {t_gs:7.2f} s  max eta {ms.backward_error.max():.1e}",
+          flush=True)
     A, E = companion(M, B, K)
     t = time.perf_counter()
-    lu = spla.splu((A - target * E).tocsc())
-    op = spla.LinearOperator(A.shape, matvec=lu.solve, dtype=complex)
+    op = companion_inverse(M, B, K, target)
     w, V = spla.eigs(A, k=nev, M=E, sigma=target, OPinv=op, tol=tol)
     t_sp = time.perf_counter() - t
     eta_sp = eta_of(prob, w, V)
-    print(f"  granslepc PEP tol {tol:.0e} {t_gs:7.2f} s  max eta {ms.backward_error.max():.1e}"
-          f" | scipy eigs {t_sp:7.2f} s  max eta {eta_sp.max():.1e}"
-          f" | speed-up {t_sp / t_gs:.1f}x")
-    # The same comparison at a backward error at least as small as ARPACK's: tighten the
-    # PEP tolerance until it gets there (or report that it does not).
-    for tight in (1e-12, 1e-14):
+    print(f"  scipy eigs (ARPACK), splu of P(sigma), tol {tol:.0e} {t_sp:7.2f} s  max eta "
+          f"{eta_sp.max():.1e} | speed-up {t_sp / t_gs:.1f}x", flush=True)
+    if prob.n <= 10000:
+        # the textbook form: splu of the 2n x 2n shifted companion matrix itself (at
+        # n = 55674 it ran over 10 minutes and 6 GB before it was stopped)
+        t = time.perf_counter()
+        lu = spla.splu((A - target * E).tocsc())
+        op2 = spla.LinearOperator(A.shape, matvec=lu.solve, dtype=complex)
+        w2, V2 = spla.eigs(A, k=nev, M=E, sigma=target, OPinv=op2, tol=tol)
+        t_sp2 = time.perf_counter() - t
+        print(f"  scipy eigs (ARPACK), splu of A - sigma E, tol {tol:.0e} {t_sp2:7.2f} s  max "
+              f"eta {eta_of(prob, w2, V2).max():.1e} | speed-up {t_sp2 / t_gs:.1f}x",
+              flush=True)
+    # The same comparison at a backward error at least as small as ARPACK's: ask SLEPc
+    # for more digits (pep_tol; the user tolerance 1e-12 keeps Newton refinement for
+    # pairs with kappa eta > 1e-12 only) until it gets there, or report that it does not.
+    for tight in (1e-14, 1e-15):
         t = time.perf_counter()
         ms = solve_modes(prob, nev=nev, target=target * prob.frequency_unit, method="pep",
-                         tol=tight, on_inaccurate="flag")
+                         tol=1e-12, on_inaccurate="flag", solver_parameters={"pep_tol": tight})
         t_tight = time.perf_counter() - t
         eta = ms.backward_error.max()
-        print(f"  granslepc PEP tol {tight:.0e} {t_tight:7.2f} s  max eta {eta:.1e}"
-              f" | speed-up {t_sp / t_tight:.1f}x at eta ratio {eta / eta_sp.max():.1f}"
-              f" (<= 1 means as accurate as ARPACK)")
+        print(f"  granslepc PEP, SLEPc tol {tight:.0e} {t_tight:7.2f} s  max eta {eta:.1e}"
+              f" | speed-up {t_sp / t_tight:.1f}x at eta ratio {eta / eta_sp.max():.2f}"
+              f" (<= 1: as accurate as ARPACK)")
         if eta <= eta_sp.max():
             break
     return prob, target
 
 
 def bench_types(prob, target, nev=50):
-    print(f"== PEP types, {nev} modes nearest {target.real:.3g}: time (s) / max backward error")
+    print(f"== PEP types, {nev} modes nearest {target:.3g} (JD: 10): time (s) / max backward "
+          "error")
     tols = (1e-6, 1e-8, 1e-10, 1e-12)
     print("  type      " + "".join(f"  tol {tol:.0e}      " for tol in tols))
     for ptype in PEP_TYPES:
@@ -168,10 +205,11 @@ def main(large=False, dense=True):
         bench_target(big, "synthetic N ~ 1e4 frictional")
     bench_types(prob, target)
     print("Default: TOAR with MUMPS shift-and-invert and scalar scaling. On N = 400 it runs "
-          "within noise of LINEAR (which is sometimes faster) and ahead of QARNOLDI; it is the "
-          "default because its compact Krylov basis needs about half LINEAR's memory (n (k+2) "
-          "vs 2n k vectors), it works for any target, and it needs no Hermitian structure "
-          "(STOAR applies only to targets on the imaginary axis; JD does not converge here).")
+          "within noise of LINEAR and ahead of QARNOLDI (whose backward errors are ~20x "
+          "larger); it is the default because its compact Krylov basis needs about half "
+          "LINEAR's memory (n (k+2) vs 2n k vectors), it works for any target, and it needs no "
+          "Hermitian structure (STOAR applies only to targets on the imaginary axis; JD "
+          "converges, but is 15-25x slower for 10 pairs).")
 
 
 if __name__ == "__main__":

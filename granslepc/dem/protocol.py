@@ -420,6 +420,12 @@ def _settle(packing, mu, settings, report):
                f"t = {sim.time:.3g} s, max |F|/mg = {ratio:.3g}, KE/(W R) = {ke:.3g}")
         if ratio < 1e-4 and ke < 1e-10:
             break
+    else:
+        # the frictionless polish that follows relaxes what is left; say so
+        log.warning("settling used its %d steps without coming to rest (max |F|/mg = %.3g, "
+                    "KE/(W R) = %.3g); the final polish relaxes the rest. Raise "
+                    "settle_steps to settle with friction fully", settings.settle_steps,
+                    ratio, sim.kinetic_energy() / (weight * r))
     report("settle", 1.0, f"{done} steps, max |F|/mg = {ratio:.3g}")
     return sim
 
