@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from mode_cases import match, problem, undamped
 
-from granslepc.modes import solve_modes, solve_state_space
+from granslepc.errors import InputError
+from granslepc.modes import damped_estimate, solve_modes, solve_state_space, undamped_modes
 
 
 @pytest.mark.mpi
@@ -48,3 +49,21 @@ def test_parallel_window(comm):
     assert len(win) == 25 and win.count["count"] == 25
     np.testing.assert_allclose(win.omega, dense.omega[20:45], rtol=1e-10)
     assert w0[-1] * fu > b
+
+
+@pytest.mark.mpi
+def test_parallel_undamped_modes_and_overdamped_window(comm):
+    p = problem(14, "stick")
+    fu = p.frequency_unit
+    w0 = undamped(14, "stick")
+    omega0, X = undamped_modes(p, nev=6, target=w0[40] * fu)
+    ref = np.sort(w0[np.argsort(np.abs(w0 - w0[40]), kind="stable")[:6]])
+    np.testing.assert_allclose(omega0 / fu, ref, rtol=1e-10)
+    est = damped_estimate(p, X)  # undamped problem: the estimate is omega_0 itself
+    np.testing.assert_allclose(est, omega0, rtol=1e-10)
+    for w in comm.allgather(omega0):
+        np.testing.assert_array_equal(w, omega0)
+    # every mode overdamped: every rank raises the same certified error
+    over = problem(14, "stick", "proportional", 1.5 * 2 / w0[0] * p.model.time_unit)
+    with pytest.raises(InputError, match="every mode is overdamped"):
+        solve_modes(over, window=(0.1 * w0[0] * fu, 0.2 * w0[0] * fu), method="pep")
