@@ -311,7 +311,11 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
         ``(a, b)``, 0 < a < b, rad/s: every mode with ``a <= Re omega <= b``.
     method : {"auto", "pep", "dense"}
         "dense": all modes by LAPACK, then the selection; "pep": SLEPc; "auto":
-        dense for n <= DENSE_AUTO_MAX, else PEP.
+        dense for n <= DENSE_AUTO_MAX, else PEP; a window whose independent count
+        cannot be resolved (e.g. many overdamped modes beside its left edge) is
+        then solved densely if n <= DENSE_FALLBACK_MAX (with "pep" it raises).
+        A window in a problem whose modes are all overdamped raises InputError
+        with a proof (``counting.overdamped_shift``).
     tol : float
         Relative tolerance; every pair returned has backward error
         ``<= max(tol/100, 64 eps)``.
