@@ -166,15 +166,24 @@ def finalize(problem, omega, X, *, method, tol, vectors, options, on_inaccurate=
                    is_half=half, tol=tol)
 
 
+def full_set(half):
+    """Both mirror halves of a half set: ``-conj(w)`` added for every w off the imaginary axis.
+
+    An eigenvalue on the axis is its own mirror image and stays single: listing it
+    twice would give the contour count's deflated determinant a pole there.
+    """
+    half = np.asarray(half, complex)
+    return np.concatenate([half, -np.conj(half[half.real > 0])])
+
+
 def _window_count(problem, a, b, how, known=None):
     """Independent count of the modes with Re omega in [a, b] (problem units).
 
-    known: computed eigenvalues (half set) that smooth the contour's phase.
+    known: computed eigenvalues (the full set, each once) that smooth the contour's
+    phase (:func:`full_set` of a half set).
     """
     if how == "none":
         return None
-    if known is not None:
-        known = np.concatenate([known, -np.conj(known)])
     M, B, K = problem.to_scipy()
     mpi = problem.comm.tompi4py()
     if how == "auto":
@@ -277,8 +286,12 @@ def _pep_window(solver, problem, a, b, tol, nev_shift, rounds=3):
             shifts += 1
             d = np.sort(np.abs(w - sigma))
             r = d[min(nev, len(d)) - 1]
-            inside = np.abs(w - sigma) <= r
-            ims = w.imag[inside]
+            # the band is that of the modes off the imaginary axis: overdamped modes
+            # (Re omega = 0) are outside every window, and in a heavily damped
+            # problem they are the nearest to the shift and spread far down
+            ims = w.imag[(np.abs(w - sigma) <= r) & (w.real > 0)]
+            if len(ims) == 0:
+                ims = np.array([sigma.imag])
             lo_im = ims.min() if lo_im is None else min(lo_im, ims.min())
             hi_im = ims.max() if hi_im is None else max(hi_im, ims.max())
             height = 1.5 * (hi_im - lo_im) + 1e-12 * abs(sigma)
@@ -420,7 +433,7 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
                 return np.argsort(np.abs(w - t), kind="stable")[:nev]
         ms = finalize(problem, omega, X, method="dense", tol=tol, vectors=vectors,
                       options={}, on_inaccurate=on_inaccurate, count=count, select=select)
-        if window is not None and not check_window(ms, to_half(omega, None)[0]):
+        if window is not None and not check_window(ms, omega):
             c = ms.count["count"]
             raise AccuracyError(f"window: the dense path found {len(ms)} modes but the "
                                 f"{ms.count['method']} count "
@@ -443,7 +456,7 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
                     ms = finalize(problem, omega, X, method=f"pep:{solver.pep_type}", tol=tol,
                                   vectors=vectors, options=solver.last_options,
                                   on_inaccurate=on_inaccurate, select=in_window)
-                    if check_window(ms, omega):
+                    if check_window(ms, full_set(omega)):
                         break
                     if ms.count["count"] < 0:
                         # the count's point budget ran out: an eigenvalue near the

@@ -121,3 +121,23 @@ def test_unresolved_count_stops_at_once_or_falls_back_to_dense(monkeypatch):
     ms = solve_modes(p, window=(a, b))
     assert ms.method == "dense" and len(calls) == 2
     assert ms.count["count"] == len(ms) > 0
+
+
+def test_full_set_keeps_axis_modes_single():
+    from granslepc.modes.solve import full_set
+    w = full_set(np.array([-2j, 3 - 1j, 0.5 - 0.1j]))
+    np.testing.assert_array_equal(w, [-2j, 3 - 1j, 0.5 - 0.1j, -3 - 1j, -0.5 - 0.1j])
+
+
+def test_window_beside_many_overdamped_modes():
+    """Frictionless N = 400, contact damping 0.08 ms: 2285 of the 2400 eigenvalues lie
+    on the imaginary axis, 1276 of them beside the window's left edge. The dense path's
+    count (every eigenvalue known, each once) resolves; method='auto' gets there after
+    the PEP's count could not."""
+    p = problem(400, "slip", "contact", 8e-5)
+    window = (6e3, 7e3)
+    dense = solve_modes(p, window=window, method="dense")
+    assert dense.count["count"] == len(dense) == 2
+    auto = solve_modes(p, window=window)
+    np.testing.assert_allclose(auto.omega, dense.omega, rtol=1e-10)
+    assert auto.count["count"] == 2
