@@ -29,6 +29,8 @@ def undamped_modes(problem, *, nev, target, tol=1e-10, options_prefix="gs_undamp
                    solver_parameters=None):
     """The ``nev`` undamped modes with omega_0 nearest ``target`` (rad/s).
 
+    ``problem``: a QuadraticEigenproblem or a LinearModel (its damping is ignored).
+
     Returns
     -------
     omega0 : (k,) float, rad/s, ascending (k >= nev converged pairs, nearest first kept)
@@ -36,6 +38,8 @@ def undamped_modes(problem, *, nev, target, tol=1e-10, options_prefix="gs_undamp
 
     Collective on problem.comm.
     """
+    from .solve import _as_problem
+    problem = _as_problem(problem, None)
     if not 1 <= nev <= problem.n:
         raise InputError(f"nev must be in [1, n = {problem.n}], got {nev!r}")
     t = float(target) / problem.frequency_unit
@@ -110,6 +114,8 @@ def damped_estimate(problem, X_local) -> np.ndarray:
     nearer the origin (the slow one, -i (b - sqrt(b^2 - 4mk)) / (2m)).
     Collective.
     """
+    from .solve import _as_problem
+    problem = _as_problem(problem, None)
     X_local = np.asarray(X_local, complex)
     if X_local.ndim == 1:
         X_local = X_local[:, None]

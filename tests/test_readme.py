@@ -1,0 +1,24 @@
+"""The README's Python example runs as written, and its results are checked."""
+
+import pathlib
+import re
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def test_readme_example_runs(monkeypatch):
+    text = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert len(blocks) == 1
+    monkeypatch.chdir(ROOT)
+    scope = {}
+    exec(compile(blocks[0], "README.md", "exec"), scope)  # noqa: S102
+    every, window, near = scope["every"], scope["window"], scope["near"]
+    assert len(every) == scope["model"].n_dof
+    a, b = 2e4, 2.5e4
+    ref = every.omega[(every.omega.real >= a) & (every.omega.real <= b)]
+    np.testing.assert_allclose(window.omega, ref, rtol=1e-10)
+    assert window.count["count"] == len(ref) > 0
+    assert len(near) == 50 and near.backward_error.max() <= 1e-12
