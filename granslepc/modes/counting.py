@@ -113,9 +113,11 @@ def overdamped_shift(M, B, K, *, per_decade=2, decades=10):
     Tisseur 2009): all 2n eigenvalues lambda are real, so every omega lies on the
     imaginary axis and no window ``a <= Re omega <= b`` (a > 0) holds a mode.
 
-    Candidates: ``mu = -beta 10^(-t)``, ``beta = ||B||_1 / min diag M``, t on a grid of
-    ``per_decade`` points per decade over ``decades`` decades (every fast root
-    lies within beta; the gap between the slow and fast roots is what is sought).
+    First the free necessary condition ``B_ii^2 > 4 M_ii K_ii`` for every i
+    (hyperbolicity at the unit vectors). Candidates: ``mu = -beta 10^(-t)``,
+    ``beta = ||B||_1 / min diag M``, t on a grid of ``per_decade`` points per
+    decade over ``decades`` decades (every fast root lies within beta; the gap
+    between the slow and fast roots is what is sought).
     Each test is a dense Cholesky of ``-Q(mu) - tau I`` with
     ``tau = gamma_(n+1) trace(-Q(mu))``, ``gamma_m = m u / (1 - m u)``: by
     Demmel's bound for Cholesky the computed factor is exact for a perturbation
@@ -124,6 +126,10 @@ def overdamped_shift(M, B, K, *, per_decade=2, decades=10):
     """
     n = K.shape[0]
     if n > DENSE_MAX:
+        return None
+    # necessary (x = a unit vector in (x^T B x)^2 > 4 (x^T M x)(x^T K x)): free, and it
+    # spares the Cholesky grid in every lightly damped problem
+    if np.any(B.diagonal() ** 2 <= 4.0 * M.diagonal() * K.diagonal()):
         return None
     Md, Bd, Kd = (A.toarray() for A in (M, B, K))
     mmin = float(np.min(np.diag(Md)))
