@@ -33,8 +33,9 @@ def undamped_modes(problem, *, nev, target, tol=1e-10, options_prefix="gs_undamp
 
     Returns
     -------
-    omega0 : (k,) float, rad/s, ascending (k >= nev converged pairs, nearest first kept)
-    X_local : (n_local, k) complex, M-orthonormal columns (local rows)
+    omega0 : (nev,) float, rad/s, ascending: the nev nearest the target among the
+        converged pairs
+    X_local : (n_local, nev) complex, M-orthonormal columns (local rows)
 
     Collective on problem.comm.
     """
@@ -89,7 +90,7 @@ def undamped_modes(problem, *, nev, target, tol=1e-10, options_prefix="gs_undamp
     # unit 2-norm ones), multiple eigenvalues included
     mpi = problem.comm.tompi4py()
     Xm = local_dense(problem, X)
-    G, H = (_gram(problem.M if A == "M" else problem.K, Xm, X, mpi) for A in ("M", "K"))
+    G, H = (_gram(A, Xm, X, mpi) for A in (problem.M, problem.K))
     Xm.destroy()
     w2, C = sla.eigh(H, G)
     X = X @ C
