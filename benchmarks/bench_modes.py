@@ -153,8 +153,9 @@ def bench_target(model, label, nev=50, tol=1e-10):
               f"eta {eta_of(prob, w2, V2).max():.1e} | speed-up {t_sp2 / t_gs:.1f}x",
               flush=True)
     # The same comparison at a backward error at least as small as ARPACK's: ask SLEPc
-    # for more digits (pep_tol; the user tolerance 1e-12 keeps Newton refinement for
-    # pairs with kappa eta > 1e-12 only) until it gets there, or report that it does not.
+    # for more digits (pep_tol; with the user tolerance 1e-12, Newton refinement runs
+    # only for pairs with eta > 1.4e-14 or kappa eta > 1e-12) until it gets there, or
+    # report that it does not.
     for tight in (1e-14, 1e-15):
         t = time.perf_counter()
         ms = solve_modes(prob, nev=nev, target=target * prob.frequency_unit, method="pep",

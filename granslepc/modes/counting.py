@@ -116,12 +116,15 @@ def overdamped_shift(M, B, K, *, per_decade=2, decades=10):
     First the free necessary condition ``B_ii^2 > 4 M_ii K_ii`` for every i
     (hyperbolicity at the unit vectors). Candidates: ``mu = -beta 10^(-t)``,
     ``beta = ||B||_1 / min diag M``, t on a grid of ``per_decade`` points per
-    decade over ``decades`` decades (every fast root lies within beta; the gap
-    between the slow and fast roots is what is sought).
+    decade over ``decades`` decades (for diagonal M every fast root lies within
+    beta; the gap between the slow and fast roots is what is sought; the grid
+    only affects whether a certificate is found, never its validity).
     Each test is a dense Cholesky of ``-Q(mu) - tau I`` with
-    ``tau = gamma_(n+1) trace(-Q(mu))``, ``gamma_m = m u / (1 - m u)``: by
-    Demmel's bound for Cholesky the computed factor is exact for a perturbation
-    of 2-norm below tau, so success proves ``-Q(mu)`` positive definite.
+    ``tau = gamma_(n+1) trace(-Q(mu)) + 3u (mu^2 ||M||_1 + |mu| ||B||_1 + ||K||_1)``,
+    ``gamma_m = m u / (1 - m u)``: by Demmel's bound for Cholesky the computed
+    factor is exact for a perturbation of 2-norm below the first term, the
+    second covers the rounding in forming Q(mu), so success proves ``-Q(mu)``
+    positive definite.
     Dense (n <= DENSE_MAX), on one process.
     """
     n = K.shape[0]
@@ -138,10 +141,14 @@ def overdamped_shift(M, B, K, *, per_decade=2, decades=10):
         return None  # no damping (or a singular mass): modes are not overdamped
     u = np.finfo(float).eps / 2
     gamma = (n + 1) * u / (1 - (n + 1) * u)
+    norm1 = [float(np.abs(X).sum(axis=0).max()) for X in (Md, Bd, Kd)]
     for t in np.arange(0.0, decades + 1e-9, 1.0 / per_decade):
         mu = -beta * 10.0 ** (-t)
         A = -(mu * mu * Md + mu * Bd + Kd)
-        tau = gamma * float(np.trace(A))
+        # Cholesky's error (Demmel) plus the rounding of forming A, entrywise at most
+        # 3u (mu^2 |M| + |mu| |B| + |K|), whose 2-norm the 1-norms bound
+        tau = gamma * float(np.trace(A)) + 3 * u * (mu * mu * norm1[0] + abs(mu) * norm1[1]
+                                                    + norm1[2])
         if tau < 0:
             continue
         A[np.diag_indices(n)] -= tau

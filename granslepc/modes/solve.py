@@ -327,8 +327,8 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
         dense for n <= DENSE_AUTO_MAX, else PEP; a window whose independent count
         cannot be resolved (e.g. many overdamped modes beside its left edge) is
         then solved densely if n <= DENSE_FALLBACK_MAX (with "pep" it raises).
-        A window in a problem whose modes are all overdamped raises InputError
-        with a proof (``counting.overdamped_shift``).
+        An empty window raises InputError; when every mode is overdamped and
+        ``counting.overdamped_shift`` proves it (n <= 8000), the message says so.
     tol : float
         Relative tolerance; every pair returned has backward error
         ``<= max(tol/100, 64 eps)``.
@@ -399,9 +399,13 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
     count = None
     how = str(manager.value("window_count", "auto"))
 
+    certificate = []  # computed once per call
+
     def check_window(ms, known):
         if len(ms) == 0 and how != "none":
-            mu = _overdamped(problem)
+            if not certificate:
+                certificate.append(_overdamped(problem))
+            mu = certificate[0]
             if mu is not None:
                 raise InputError(
                     f"the window [{a * fu:.6g}, {b * fu:.6g}] rad/s holds no mode: every mode "
@@ -450,18 +454,21 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
             if window is not None:
                 nev_shift = int(manager.value("window_nev", 40))
                 shifts = 0
-                for omega, X, shifts in _pep_window(solver, problem, a, b, tol,  # noqa: B007
-                                                    nev_shift):
+                for round_, (omega, X, shifts) in enumerate(  # noqa: B007
+                        _pep_window(solver, problem, a, b, tol, nev_shift)):
                     omega, X = merge_duplicates(problem, omega, X, tol)
                     ms = finalize(problem, omega, X, method=f"pep:{solver.pep_type}", tol=tol,
                                   vectors=vectors, options=solver.last_options,
                                   on_inaccurate=on_inaccurate, select=in_window)
                     if check_window(ms, full_set(omega)):
                         break
-                    if ms.count["count"] < 0:
+                    if ms.count["count"] < 0 and (asked == "auto" and
+                                                  problem.n <= DENSE_FALLBACK_MAX
+                                                  or round_ >= 1):
                         # the count's point budget ran out: an eigenvalue near the
                         # window's edge, or many overdamped modes beside its left edge.
-                        # More pairs per shift do not change that
+                        # One more round with more pairs (modes missing from the list
+                        # also cost points), unless the dense path can take over now
                         break
                     log.info("window: %d modes found, count %d; more pairs per shift",
                              len(ms), ms.count["count"])
@@ -477,8 +484,10 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
                     raise AccuracyError(
                         f"window [{a * fu:.6g}, {b * fu:.6g}] rad/s: found {len(ms)} modes "
                         f"but the {ms.count['method']} count {said}; "
-                        + ("move the window ends slightly, or use method='dense' "
-                           f"(n = {problem.n} here)" if c < 0 else
+                        + (("move the window ends slightly, or use method='dense'" if
+                            problem.n <= DENSE_FALLBACK_MAX else "move the window ends "
+                            f"slightly or raise window_nev (now {nev_shift}); window_count="
+                            "'none' accepts the modes unverified") if c < 0 else
                            f"raise window_nev (now {nev_shift}) or move the window ends"))
                 elif ms.count is not None:
                     ms.count["shifts"] = shifts

@@ -47,6 +47,28 @@ def undamped_modes(problem, *, nev, target, tol=1e-10, options_prefix="gs_undamp
     if not (np.isfinite(t) and t >= 0):
         raise InputError(f"target must be a frequency >= 0 rad/s, got {target!r}")
     manager = OptionsManager(solver_parameters, options_prefix)
+    nM, _, nK = problem.norms
+    # SLEPc ranks by |omega^2 - t^2|, which favours modes below t: ask for more pairs
+    # until the nev nearest in omega lie inside the omega-interval that the converged
+    # ones are known to cover completely
+    ask = nev
+    while True:
+        omega0, X, trusted = _solve_gep(problem, manager, ask, t, tol, nM, nK)
+        d = np.abs(omega0 - t)
+        order = np.argsort(d, kind="stable")
+        if len(order) >= nev and (d[order[nev - 1]] <= trusted or len(order) >= problem.n):
+            break
+        if ask >= problem.n:
+            raise ConvergenceError(
+                f"undamped EPS: could not establish the {nev} modes nearest {target!r} rad/s")
+        ask = min(2 * ask, problem.n)
+    keep = order[:nev]
+    keep = keep[np.argsort(omega0[keep], kind="stable")]
+    return omega0[keep] * problem.frequency_unit, X[:, keep]
+
+
+def _solve_gep(problem, manager, nev, t, tol, nM, nK):
+    """Converged (omega_0, M-orthonormal X_local, trusted omega-radius about t). Collective."""
     eps = SLEPc.EPS().create(problem.comm)
     try:
         eps.setOptionsPrefix(manager.prefix)
@@ -59,8 +81,7 @@ def undamped_modes(problem, *, nev, target, tol=1e-10, options_prefix="gs_undamp
         eps.setConvergenceTest(SLEPc.EPS.Conv.REL)
         # a shift exactly on a zero mode (t = 0 with rattlers) would make K - s M
         # singular: keep it a hair away
-        nM, _, nK = problem.norms
-        s = t * t if t > 0 else -1e-8 * nK / nM
+        s = t * t if t > 0 else -1e-8 * (nK / nM if nK > 0 else 1.0)
         eps.setTarget(s)
         eps.setWhichEigenpairs(SLEPc.EPS.Which.TARGET_MAGNITUDE)
         st = eps.getST()
@@ -71,11 +92,19 @@ def undamped_modes(problem, *, nev, target, tol=1e-10, options_prefix="gs_undamp
         ksp.getPC().setFactorSolverType("mumps")
         with manager.inserted_options():
             eps.setFromOptions()
+            try:
+                eps.setUp()
+            except PETSc.Error as exc:
+                raise InputError(
+                    f"the factorization of K - omega^2 M at the target "
+                    f"{t * problem.frequency_unit:.6g} rad/s failed ({exc}): the target is "
+                    "(numerically) an undamped frequency; move it slightly") from None
             eps.solve()
         nconv = eps.getConverged()
         if nconv < nev:
             raise ConvergenceError(
-                f"undamped EPS converged {nconv} of {nev} pairs near {target!r} rad/s; raise "
+                f"undamped EPS converged {nconv} of {nev} pairs near "
+                f"{t * problem.frequency_unit:.6g} rad/s; raise "
                 f"-{manager.prefix}eps_max_it or -{manager.prefix}eps_ncv")
         r0, r1 = problem.ownership_range
         X = np.empty((r1 - r0, nconv), complex)
@@ -93,11 +122,11 @@ def undamped_modes(problem, *, nev, target, tol=1e-10, options_prefix="gs_undamp
     G, H = (_gram(A, Xm, X, mpi) for A in (problem.M, problem.K))
     Xm.destroy()
     w2, C = sla.eigh(H, G)
-    X = X @ C
-    omega0 = np.sqrt(np.clip(w2, 0.0, None))
-    keep = np.argsort(np.abs(omega0 - t), kind="stable")[:nev]
-    keep = keep[np.argsort(omega0[keep], kind="stable")]
-    return omega0[keep] * problem.frequency_unit, X[:, keep]
+    # the nev asked are the nev nearest t^2 in omega^2: every omega^2 within r2 of t^2
+    # was found, i.e. every omega_0 in [sqrt(t^2 - r2), sqrt(t^2 + r2)]
+    r2 = float(np.sort(np.abs(w2 - t * t))[min(nev, len(w2)) - 1])
+    trusted = min(t - np.sqrt(max(t * t - r2, 0.0)), np.sqrt(t * t + r2) - t)
+    return np.sqrt(np.clip(w2, 0.0, None)), X @ C, trusted
 
 
 def _gram(A, Xm, X_local, mpi):

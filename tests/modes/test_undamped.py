@@ -74,3 +74,27 @@ def test_undamped_bad_requests():
         undamped_modes(p, nev=p.n + 1, target=1.0)
     with pytest.raises(InputError, match="target"):
         undamped_modes(p, nev=2, target=-1.0)
+
+
+def test_undamped_modes_nearest_in_omega_not_omega_squared():
+    """SLEPc ranks by |omega^2 - t^2|, which favours modes below t; the result must be
+    the nev nearest in omega (a case with many modes per shift, N = 400 frictionless)."""
+    p = problem(400, "slip")
+    fu = p.frequency_unit
+    w0 = undamped(400, "slip")
+    t = w0[600] * 1.0001
+    nev = 150
+    omega0, _ = undamped_modes(p, nev=nev, target=t * fu)
+    ref = np.sort(w0[np.argsort(np.abs(w0 - t), kind="stable")[:nev]])
+    np.testing.assert_allclose(omega0 / fu, ref, rtol=1e-9)
+
+
+def test_undamped_target_on_an_undamped_frequency_is_named():
+    import scipy.sparse as sp
+
+    from granslepc.problem import QuadraticEigenproblem
+    w = np.linspace(0.1, 3.0, 30)
+    M = sp.identity(30, format="csr")
+    p = QuadraticEigenproblem.from_matrices(M, 0 * M, sp.diags(w**2).tocsr())
+    with pytest.raises(InputError, match="undamped frequency"):
+        undamped_modes(p, nev=3, target=w[10])

@@ -74,14 +74,16 @@ def test_overdamped_certificate_exact_for_proportional_damping():
 
 
 def test_depth_bound_holds_for_every_mode():
-    p = problem(14, "stick", "contact", 2e-6)
-    dense = solve_modes(p, method="dense")
-    w = dense.omega / p.frequency_unit
-    assert np.any(w.real > 0)
-    for a in (0.0, 0.3 * w.real.max(), 0.9 * w.real.max()):
-        sel = w.real >= max(a, 1e-12)
-        assert np.all(-w.imag[sel] <= p.depth_bound(a) * (1 + 1e-12))
-    assert p.depth_bound(0.0) <= 0.5 * p.damping_bound
+    # light damping (beta/2 binds) and heavy damping (sqrt(||K||/lambda_min(M)) binds,
+    # 20x sharper; frictionless N = 400 at 0.08 ms keeps 115 modes off the axis)
+    for p in (problem(14, "stick", "contact", 2e-6), problem(400, "slip", "contact", 8e-5)):
+        dense = solve_modes(p, method="dense")
+        w = dense.omega / p.frequency_unit
+        assert np.sum(w.real > 0) >= 2
+        for a in (0.0, 0.3 * w.real.max(), 0.9 * w.real.max()):
+            sel = w.real >= max(a, 1e-12)
+            assert np.all(-w.imag[sel] <= p.depth_bound(a) * (1 + 1e-12))
+    assert p.depth_bound(0.0) < 0.05 * p.damping_bound
 
 
 def test_window_in_an_overdamped_problem_fails_fast_with_the_reason():
@@ -92,33 +94,40 @@ def test_window_in_an_overdamped_problem_fails_fast_with_the_reason():
         solve_modes(p, window=(6e3, 7e3), method="pep")
 
 
-def test_unresolved_count_stops_at_once_or_falls_back_to_dense(monkeypatch):
+def test_unresolved_count_one_more_round_or_dense(monkeypatch):
     calls = []
     real = counting.contour_count
+    fail_until = [0]
 
-    def unresolved_first(*args, **kwargs):
+    def unresolved(*args, **kwargs):
         calls.append(1)
-        if len(calls) == 1:
+        if len(calls) <= fail_until[0]:
             raise counting.Unresolved("forced")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(counting, "contour_count", unresolved_first)
+    monkeypatch.setattr(counting, "contour_count", unresolved)
     w0 = undamped(14, "stick")
     p = problem(14, "stick", "contact", 0.3 * 2 / w0[-1] * problem(14, "stick").model.time_unit)
     fu = p.frequency_unit
-    # asked for the PEP: no further rounds (more pairs per shift cannot resolve it)
+    window = (0.2 * w0[-1] * fu, 0.4 * w0[-1] * fu)
+    params = {"window_nev": 8, "window_count": "contour"}
+    # asked for the PEP: one more round with more pairs, then a clear error
+    fail_until[0] = 10
     with pytest.raises(AccuracyError, match="could not be resolved.*method='dense'"):
-        solve_modes(p, window=(0.2 * w0[-1] * fu, 0.4 * w0[-1] * fu), method="pep",
-                    solver_parameters={"window_nev": 8, "window_count": "contour"})
-    assert len(calls) == 1
-    # method="auto" on a problem above DENSE_AUTO_MAX: solved densely instead, and the
-    # dense path's count (with every eigenvalue known) resolves
+        solve_modes(p, window=window, method="pep", solver_parameters=params)
+    assert len(calls) == 2
+    # ... and the second round is what it is for: a count that resolves there is accepted
+    calls.clear()
+    fail_until[0] = 1
+    ms = solve_modes(p, window=window, method="pep", solver_parameters=params)
+    assert len(calls) == 2 and ms.count["count"] == len(ms) > 0
+    # method="auto" above DENSE_AUTO_MAX: solved densely at once, and the dense path's
+    # count (every eigenvalue known) resolves
     calls.clear()
     w0 = undamped(400, "slip")
     p = problem(400, "slip", "contact", 0.3 * 2 / w0[-1] * problem(400, "slip").model.time_unit)
     fu = p.frequency_unit
-    a, b = 0.2 * w0[-1] * fu, 0.25 * w0[-1] * fu
-    ms = solve_modes(p, window=(a, b))
+    ms = solve_modes(p, window=(0.2 * w0[-1] * fu, 0.25 * w0[-1] * fu))
     assert ms.method == "dense" and len(calls) == 2
     assert ms.count["count"] == len(ms) > 0
 
@@ -139,5 +148,6 @@ def test_window_beside_many_overdamped_modes():
     dense = solve_modes(p, window=window, method="dense")
     assert dense.count["count"] == len(dense) == 2
     auto = solve_modes(p, window=window)
+    assert auto.method == "dense"  # the PEP's count ran out of points: dense fallback
     np.testing.assert_allclose(auto.omega, dense.omega, rtol=1e-10)
     assert auto.count["count"] == 2
