@@ -34,19 +34,15 @@ import numpy as np
 
 from .._petsc import PETSc, SLEPc
 from ..errors import ConvergenceError, InputError
+from ._slepc import DEFAULT_LU, direct_st
 from .options import OptionsManager
 
-__all__ = ["PEPSolver", "PEP_TYPES"]
+__all__ = ["PEPSolver", "PEP_TYPES", "DEFAULT_LU"]
 
 log = logging.getLogger(__name__)
 
 PEP_TYPES = ("toar", "stoar", "qarnoldi", "linear", "jd")
 
-#: LU package of the shift-and-invert, serial and parallel. MUMPS pivots;
-#: PETSc's own LU does not, and P(sigma) = sigma^2 M + i sigma B - K is
-#: indefinite: on the N = 400 frictional packing PETSc's LU was 6x slower and
-#: stalled TOAR. ``-gs_modes_st_pc_factor_mat_solver_type petsc`` selects it.
-DEFAULT_LU = "mumps"
 
 
 class PEPSolver:
@@ -124,17 +120,7 @@ class PEPSolver:
                       scheme=SLEPc.PEP.RefineScheme.SCHUR)
         pep.setTarget(sigma)
         pep.setWhichEigenpairs(SLEPc.PEP.Which.TARGET_MAGNITUDE)
-        st = pep.getST()
-        ksp = st.getKSP()
-        pc = ksp.getPC()
-        if ptype == "jd":
-            st.setType(SLEPc.ST.Type.PRECOND)
-            ksp.setType(PETSc.KSP.Type.PREONLY)
-        else:
-            st.setType(SLEPc.ST.Type.SINVERT)
-            ksp.setType(PETSc.KSP.Type.PREONLY)
-        pc.setType(PETSc.PC.Type.LU)
-        pc.setFactorSolverType(DEFAULT_LU)
+        direct_st(pep.getST(), SLEPc.ST.Type.PRECOND if ptype == "jd" else SLEPc.ST.Type.SINVERT)
         if ptype == "linear":
             pep.setLinearExplicitMatrix(False)
         if initial_space is not None and len(initial_space):

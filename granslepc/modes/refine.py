@@ -17,6 +17,7 @@ import logging
 import numpy as np
 
 from .._petsc import PETSc
+from ._slepc import DEFAULT_LU
 
 __all__ = ["backward_errors", "pair_errors", "refine_pairs", "local_dense"]
 
@@ -134,7 +135,7 @@ def refine_pairs(problem, omega, X_local, *, target, max_it=6, which=None, rtol=
     pc.setType(PETSc.PC.Type.LU)
     # MUMPS also serially: P(w) is nearly singular by design and PETSc's own LU
     # does not pivot
-    pc.setFactorSolverType("mumps")
+    pc.setFactorSolverType(DEFAULT_LU)
     for j in todo:
         w, x = omega[j], X_local[:, j].copy()
         best = (eta[j], w, x.copy(), kappa[j])

@@ -16,6 +16,7 @@ import scipy.sparse as sp
 from .._petsc import PETSc, SLEPc
 from ..errors import ConvergenceError, InputError
 from ..problem import _local_csr
+from ._slepc import targeted_eps
 from .options import OptionsManager
 
 __all__ = ["solve_state_space", "state_space_matrix"]
@@ -99,19 +100,7 @@ def solve_state_space(problem, *, nev, target, tol=1e-10, vectors=True,
     eps.setOptionsPrefix(manager.prefix)
     eps.setOperators(A, E)
     eps.setProblemType(SLEPc.EPS.ProblemType.NHEP if E is None else SLEPc.EPS.ProblemType.GNHEP)
-    eps.setType(SLEPc.EPS.Type.KRYLOVSCHUR)
-    ncv = min(2 * n, max(2 * nev + 1, nev + 15))
-    eps.setDimensions(nev=nev, ncv=ncv, mpd=ncv)
-    eps.setTolerances(tol=tol, max_it=max(100, 10 * nev))
-    eps.setConvergenceTest(SLEPc.EPS.Conv.REL)
-    eps.setTarget(lam_t)
-    eps.setWhichEigenpairs(SLEPc.EPS.Which.TARGET_MAGNITUDE)
-    st = eps.getST()
-    st.setType(SLEPc.ST.Type.SINVERT)
-    ksp = st.getKSP()
-    ksp.setType(PETSc.KSP.Type.PREONLY)
-    ksp.getPC().setType(PETSc.PC.Type.LU)
-    ksp.getPC().setFactorSolverType("mumps")
+    targeted_eps(eps, nev=nev, ncv_max=2 * n, tol=tol, target=lam_t)
     with manager.inserted_options():
         eps.setFromOptions()
         eps.solve()

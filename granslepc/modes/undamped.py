@@ -19,6 +19,7 @@ import scipy.linalg as sla
 
 from .._petsc import PETSc, SLEPc
 from ..errors import ConvergenceError, InputError
+from ._slepc import targeted_eps
 from .options import OptionsManager
 from .refine import local_dense
 
@@ -74,22 +75,10 @@ def _solve_gep(problem, manager, nev, t, tol, nM, nK):
         eps.setOptionsPrefix(manager.prefix)
         eps.setOperators(problem.K, problem.M)
         eps.setProblemType(SLEPc.EPS.ProblemType.GHEP)
-        eps.setType(SLEPc.EPS.Type.KRYLOVSCHUR)
-        ncv = min(problem.n, max(2 * nev + 1, nev + 15))
-        eps.setDimensions(nev=nev, ncv=ncv, mpd=ncv)
-        eps.setTolerances(tol=tol, max_it=max(100, 10 * nev))
-        eps.setConvergenceTest(SLEPc.EPS.Conv.REL)
         # a shift exactly on a zero mode (t = 0 with rattlers) would make K - s M
         # singular: keep it a hair away
         s = t * t if t > 0 else -1e-8 * (nK / nM if nK > 0 else 1.0)
-        eps.setTarget(s)
-        eps.setWhichEigenpairs(SLEPc.EPS.Which.TARGET_MAGNITUDE)
-        st = eps.getST()
-        st.setType(SLEPc.ST.Type.SINVERT)
-        ksp = st.getKSP()
-        ksp.setType(PETSc.KSP.Type.PREONLY)
-        ksp.getPC().setType(PETSc.PC.Type.LU)
-        ksp.getPC().setFactorSolverType("mumps")
+        targeted_eps(eps, nev=nev, ncv_max=problem.n, tol=tol, target=s)
         with manager.inserted_options():
             eps.setFromOptions()
             try:

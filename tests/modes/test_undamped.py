@@ -86,7 +86,7 @@ def test_undamped_modes_nearest_in_omega_not_omega_squared():
     nev = 150
     omega0, _ = undamped_modes(p, nev=nev, target=t * fu)
     ref = np.sort(w0[np.argsort(np.abs(w0 - t), kind="stable")[:nev]])
-    np.testing.assert_allclose(omega0 / fu, ref, rtol=1e-9)
+    np.testing.assert_allclose(omega0 / fu, ref, rtol=1e-10)
 
 
 def test_undamped_target_on_an_undamped_frequency_is_named():
