@@ -11,7 +11,7 @@ Two counts, neither using the computed eigenpairs:
     Sylvester's law of inertia: the number of eigenvalues of (K, M) below s is
     the number of negative pivots of an LDL^T of ``K - s M``. Exact in exact
     arithmetic; numerically exact unless an ``omega_0^2`` lies within roundoff
-    of an interval end. Dense LDL^T (Bunch-Kaufman) on rank 0: n <= 8000.
+    of an interval end. Dense LDL^T (Bunch-Kaufman) on rank 0: n <= DENSE_MAX.
 
 ``contour`` (general damping)
     The argument principle: the number of zeros of ``det P`` inside a

@@ -187,7 +187,7 @@ def _window_count(problem, a, b, how, known=None):
     M, B, K = problem.to_scipy()
     mpi = problem.comm.tompi4py()
     if how == "auto":
-        how = "inertia" if problem.xi is not None and problem.n <= 8000 else "contour"
+        how = "inertia" if problem.xi is not None and problem.n <= counting.DENSE_MAX else "contour"
     depth = problem.depth_bound(a) if how == "contour" else None
     result, error = None, None
     if mpi.rank == 0:
@@ -328,7 +328,7 @@ def solve_modes(problem, *, nev=None, target=None, window=None, method="auto", t
         cannot be resolved (e.g. many overdamped modes beside its left edge) is
         then solved densely if n <= DENSE_FALLBACK_MAX (with "pep" it raises).
         An empty window raises InputError; when every mode is overdamped and
-        ``counting.overdamped_shift`` proves it (n <= 8000), the message says so.
+        ``counting.overdamped_shift`` proves it (n <= counting.DENSE_MAX), the message says so.
     tol : float
         Relative tolerance; every pair returned has backward error
         ``<= max(tol/100, 64 eps)``.
