@@ -5,10 +5,15 @@ Pipeline: Packing -> dem (packings) -> network (contacts) -> model (M, K, B)
 
 PETSc-bound names (LinearModel, QuadraticEigenproblem, solve_modes, ...) are
 imported on first use, so that the geometry and DEM parts load without PETSc.
+Importing granslepc puts the complex PETSc/SLEPc build first on ``sys.path``
+(:func:`granslepc._petsc.use_complex_build`, which imports nothing), so that
+petsc4py and slepc4py imported next to granslepc are the build it uses.
+The shipped packings: :mod:`granslepc.data`.
 """
 
 from importlib import import_module
 
+from ._petsc import use_complex_build
 from ._version import __version__
 from .errors import (
     AccuracyError,
@@ -20,6 +25,8 @@ from .errors import (
 )
 from .grains import Grains
 from .packing import Packing
+
+use_complex_build()
 
 _LAZY = {
     "generate_packing": "granslepc.dem",
