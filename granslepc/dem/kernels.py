@@ -37,6 +37,10 @@ import math
 
 import numba as nb
 
+from .._numba import ensure_cache
+
+ensure_cache(__file__)  # a writable numba cache for the cache=True kernels below
+
 __all__ = ["contact_forces", "advance", "fire"]
 
 # indices into the ``stats`` output array of contact_forces

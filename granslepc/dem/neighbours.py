@@ -20,6 +20,10 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from .._numba import ensure_cache
+
+ensure_cache(__file__)  # a writable numba cache for the cache=True kernels below
+
 __all__ = ["build_pairs", "transfer_history"]
 
 
