@@ -100,10 +100,11 @@ def numpy_step(sim, ft):
 
 
 def child(size: int, steps: int) -> dict:
+    import granslepc.data
     from granslepc import Packing
     from granslepc.dem import DemDamping, Simulation
 
-    base = Packing.load(ROOT / "data" / "packing_N400.h5")
+    base = Packing.load(granslepc.data.packing_path("N400"))
     k = max(1, round(math.sqrt(size / base.n_mobile)))
     packing = tiled(base, k)
     Simulation(tiled(base, 1), mu=0.5).run(steps=2)  # imports and compilation, not counted

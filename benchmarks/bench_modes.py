@@ -13,7 +13,6 @@
 3. Time and max backward error per PEP type at tol 1e-6 ... 1e-12.
 """
 
-import pathlib
 import sys
 import time
 
@@ -27,7 +26,7 @@ from granslepc.model import Damping, LinearModel
 from granslepc.modes import PEP_TYPES, backward_errors, damped_estimate, solve_modes, undamped_modes
 from granslepc.problem import QuadraticEigenproblem
 
-DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
+DATA = granslepc.data.DIRECTORY
 
 
 def companion(M, B, K):

@@ -1,11 +1,11 @@
-"""Make the shipped packings data/packing_N14.h5 and data/packing_N400.h5.
+"""Make the shipped packings granslepc/data/packing_N14.h5 and packing_N400.h5.
 
-    python drivers/make_packings.py [--sizes 14 400] [--seed 2026] [--out-dir data]
+    python drivers/make_packings.py [--sizes 14 400] [--seed 2026] [--out-dir granslepc/data]
 
 Each file is written atomically by Packing.save; its metadata records the seed,
 the protocol parameters, the equilibrium figures and the granslepc version
-(data/README.md lists them). Things to try: another --seed; --mu 0 for a
-frictionless settling stage; --polydispersity 0.1.
+(granslepc/data/README.md lists them; granslepc.data finds them). Things to
+try: another --seed; --mu 0 for a frictionless settling stage; --polydispersity 0.1.
 """
 
 from __future__ import annotations
@@ -16,12 +16,13 @@ import time
 from pathlib import Path
 
 from granslepc import Grains, InputError
+from granslepc.data import DIRECTORY
 from granslepc.dem import generate_packing
 
 SEED = 2026
 
 
-def main(sizes=(14, 400), seed: int = SEED, out_dir: str | Path = "data", mu: float = 0.5,
+def main(sizes=(14, 400), seed: int = SEED, out_dir: str | Path = DIRECTORY, mu: float = 0.5,
          polydispersity: float = 0.0) -> list[Path]:
     """Generate one packing per size and save it as ``out_dir/packing_N{size}.h5``."""
     out_dir = Path(out_dir)
@@ -49,7 +50,7 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[14, 400])
     parser.add_argument("--seed", type=int, default=SEED)
-    parser.add_argument("--out-dir", default="data")
+    parser.add_argument("--out-dir", default=str(DIRECTORY))
     parser.add_argument("--mu", type=float, default=0.5)
     parser.add_argument("--polydispersity", type=float, default=0.0)
     a = parser.parse_args()

@@ -13,6 +13,7 @@ The shipped packings: :mod:`granslepc.data`.
 
 from importlib import import_module
 
+from . import data
 from ._petsc import use_complex_build
 from ._version import __version__
 from .errors import (
@@ -41,7 +42,7 @@ _LAZY = {
     "determinant_zeros": "granslepc.modes",
 }
 
-__all__ = ["__version__", "Grains", "Packing", "GranslepcError", "InputError",
+__all__ = ["__version__", "data", "Grains", "Packing", "GranslepcError", "InputError",
            "PackingFileError", "PetscBuildError", "ConvergenceError", "AccuracyError",
            *_LAZY]
 

@@ -21,17 +21,17 @@ import sys
 import time
 from pathlib import Path
 
-from . import __version__
+from . import __version__, data
 from .errors import GranslepcError
 
 __all__ = ["main", "default_packing_path", "DATA_DIR"]
 
-DATA_DIR = Path(__file__).resolve().parent.parent / "data"
+DATA_DIR = data.DIRECTORY
 
 
 def default_packing_path(n_mobile: int = 400) -> Path:
-    """Path of a shipped packing (``data/packing_N{n_mobile}.h5``)."""
-    return DATA_DIR / f"packing_N{n_mobile}.h5"
+    """Path of a shipped packing (``granslepc/data/packing_N{n_mobile}.h5``)."""
+    return data.packing_path(f"N{n_mobile}")
 
 
 def _load(path):

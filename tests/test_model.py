@@ -2,7 +2,6 @@
 finite differences of the DEM forces, export, bad input."""
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,6 +10,7 @@ import scipy.linalg as sl
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+import granslepc.data
 from granslepc import InputError, Packing
 from granslepc._petsc import PETSc
 from granslepc.assembly import assemble_rows, dof_layout
@@ -20,7 +20,7 @@ from granslepc.testing import column_lattice, grain_on_wall, rattler_packing, sy
 
 EPS = np.finfo(float).eps
 SELF = PETSc.COMM_SELF
-DATA = Path(__file__).resolve().parents[1] / "data"
+DATA = granslepc.data.DIRECTORY
 
 
 @pytest.fixture(scope="module")

@@ -94,11 +94,9 @@ def test_bad_matrices():
 
 
 def test_from_model_proportional():
-    import pathlib
-
     import granslepc
     from granslepc.model import Damping, LinearModel
-    path = pathlib.Path(__file__).resolve().parents[1] / "data" / "packing_N14.h5"
+    path = granslepc.data.packing_path("N14")
     m = LinearModel.from_packing(granslepc.Packing.load(str(path)), friction="stick",
                                  damping=Damping("proportional", 1e-7))
     p = QuadraticEigenproblem.from_model(m)

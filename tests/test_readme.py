@@ -1,4 +1,4 @@
-"""The README's Python example runs as written, and its results are checked."""
+"""The README's Python example runs as written, from any directory, and its results are checked."""
 
 import pathlib
 import re
@@ -8,11 +8,11 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
-def test_readme_example_runs(monkeypatch):
+def test_readme_example_runs(monkeypatch, tmp_path):
     text = (ROOT / "README.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
     assert len(blocks) == 1
-    monkeypatch.chdir(ROOT)
+    monkeypatch.chdir(tmp_path)  # not the repository: the example must not rely on the cwd
     scope = {}
     exec(compile(blocks[0], "README.md", "exec"), scope)  # noqa: S102
     every, window, near = scope["every"], scope["window"], scope["near"]
@@ -22,3 +22,4 @@ def test_readme_example_runs(monkeypatch):
     np.testing.assert_allclose(window.omega, ref, rtol=1e-10)
     assert window.count["count"] == len(ref) > 0
     assert len(near) == 50 and near.backward_error.max() <= 1e-12
+    assert list(tmp_path.iterdir()) == []  # and it writes nothing

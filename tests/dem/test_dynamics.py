@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+import granslepc.data
 from granslepc import Grains, InputError
 from granslepc.dem import DemDamping, Simulation, protocol
 
@@ -97,12 +98,10 @@ def test_contact_damping_mean_is_the_linear_models():
     Both compute each overlap from the positions (absolute error ~ eps 2R), so k ~ sqrt(delta)
     agrees to ~ eps 2R / delta_min per contact.
     """
-    from pathlib import Path
-
     from granslepc import Packing
     from granslepc._petsc import PETSc
     from granslepc.model import LinearModel
-    packing = Packing.load(Path(__file__).resolve().parents[2] / "data" / "packing_N14.h5")
+    packing = Packing.load(granslepc.data.packing_path("N14"))
     sim = Simulation(packing, mu=math.inf, damping=DemDamping.contact(1e-6))
     model = LinearModel.from_packing(packing, friction="stick", comm=PETSc.COMM_SELF)
     assert model.removed_rattlers.size == 0  # same contacts on both sides
@@ -292,10 +291,8 @@ def test_proportional_dashpots_are_xi_times_the_stiffness(mu):
     forces and torques. They differ only by the prestress (geometric) term of the
     stiffness, of relative size ~ delta / r, which the dashpots do not have.
     """
-    from pathlib import Path
-
     from granslepc import Packing
-    packing = Packing.load(Path(__file__).resolve().parents[2] / "data" / "packing_N14.h5")
+    packing = Packing.load(granslepc.data.packing_path("N14"))
     xi = 1e-6
     sim = Simulation(packing, mu=mu, damping=DemDamping.proportional(xi))
     n = sim.n_grains

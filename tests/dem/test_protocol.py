@@ -8,11 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import granslepc.data
 from granslepc import Grains, InputError, Packing
 from granslepc.dem import ProtocolSettings, Simulation, generate_packing
 
 ROOT = Path(__file__).resolve().parents[2]
-DATA = ROOT / "data"
+DATA = granslepc.data.DIRECTORY
 
 
 def _slab_fraction(packing, z_lo, z_hi):

@@ -1,7 +1,6 @@
-"""Shared problems for the mode tests: the shipped packings (data/), cached per session."""
+"""Shared problems for the mode tests: the shipped packings (granslepc.data), cached per session."""
 
 import functools
-import pathlib
 
 import numpy as np
 
@@ -9,7 +8,7 @@ import granslepc
 from granslepc.model import Damping, LinearModel
 from granslepc.problem import QuadraticEigenproblem
 
-DATA = pathlib.Path(__file__).resolve().parents[2] / "data"
+DATA = granslepc.data.DIRECTORY
 EPS = np.finfo(float).eps
 
 
