@@ -166,6 +166,7 @@ def write_packing(packing, path, format=None, *, comm=None, **options) -> None:
     if fmt == "hdf5":
         if options:
             raise InputError(f"HDF5 packing files take no writer options, got {sorted(options)}")
+        _check_packing(packing)
         _on_root(comm, lambda: packing.save(path))
         return
     writer = {"extxyz": write_extxyz, "vtp": write_vtp}[fmt]
