@@ -1,0 +1,352 @@
+"""Numerical stress tests of the mode solvers, each against an exact or independent answer.
+
+Every test names, in its docstring, the failure it guards against. Exact
+answers: proportional damping B = xi K (PHYSICS.md section 5), with the
+undamped omega_n0 from scipy's dense ``eigh`` of (K, M) (independent of
+granslepc's solvers), and chains of grains whose stiffness matrix is built here
+from the Hertz law (independent of granslepc's assembly).
+
+Tolerances. A computed mode omega with backward error eta and condition number
+kappa has relative error at most ``kappa eta`` to first order
+(``ModeSet.error_bound``). Tests require the error to be within a factor
+``BOUND_FACTOR`` of that bound (the bound is first order: near a defective
+eigenvalue the true error is of second order, measured up to 2.2 times the
+first-order bound at exactly xi_c), plus the error of the reference itself:
+``eigh`` gives omega_n0^2 to an absolute ``eps ||M^-1/2 K M^-1/2||``, i.e. omega_n0
+to a relative ``eps (omega_max / omega_n0)^2`` (a factor 4 of slack).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+import scipy.sparse as sp
+from scipy.optimize import linear_sum_assignment
+
+import granslepc
+from granslepc import Grains, Packing
+from granslepc.model import Damping, LinearModel
+from granslepc.modes import PEP_TYPES, solve_modes, solve_state_space
+from granslepc.problem import QuadraticEigenproblem
+
+EPS = np.finfo(float).eps
+BOUND_FACTOR = 10.0
+HEAVY = "granslepc.modes: the dense path misses the backward error of the slow overdamped " \
+        "roots (a cluster near -i/xi) at xi >= 300 xi_c (AccuracyError; with " \
+        "on_inaccurate='flag' 11 of 84 roots are dropped at 1e3 xi_c)"
+
+
+# ----------------------------------------------------------------------------- helpers
+def exact_roots(w0, xi):
+    """All 2n roots of omega^2 + i xi w0^2 omega - w0^2 = 0 (B = xi K), both halves.
+
+    Written without cancellation: the slow overdamped root is -i w0 / (a + s),
+    a = xi w0 / 2, s = sqrt(a^2 - 1).
+    """
+    out = []
+    for w in w0:
+        a = xi * w / 2
+        if a < 1:
+            r = w * (np.sqrt((1 - a) * (1 + a)) - 1j * a)
+            out += [r, -np.conj(r)]
+        else:
+            s = np.sqrt((a - 1) * (a + 1))
+            out += [-1j * w * (a + s), -1j * w / (a + s)]
+    return np.array(out)
+
+
+def reference_error(w0, xi):
+    """Relative error of exact_roots from the error of eigh's omega_n0 (see module docstring)."""
+    rel = 4 * EPS * (w0.max() / w0) ** 2
+    return np.repeat(rel, 2)
+
+
+def match(computed, exact):
+    """Pair computed and exact roots one to one (minimum total distance); (i, j) indices."""
+    cost = np.abs(np.asarray(computed)[:, None] - np.asarray(exact)[None, :])
+    return linear_sum_assignment(cost)
+
+
+def assert_within_bounds(ms, exact, ref_err):
+    """Every exact root is found once, within BOUND_FACTOR error bounds plus the reference's."""
+    full = ms.full()
+    assert len(full) == len(exact), (len(full), len(exact))
+    i, j = match(full.omega, exact)
+    err = np.abs(full.omega[i] - exact[j]) / np.abs(exact[j])
+    allowed = BOUND_FACTOR * full.error_bound[i] + ref_err[j]
+    worst = int(np.argmax(err / allowed))
+    assert np.all(err <= allowed), (
+        f"omega = {full.omega[i][worst]} vs exact {exact[j][worst]}: relative error "
+        f"{err[worst]:.2e} > allowed {allowed[worst]:.2e} (bound {full.error_bound[i][worst]:.2e})")
+    return err, full.condition[i], full.error_bound[i], j
+
+
+def undamped(model):
+    """omega_n0 (rad/s, ascending) of a model, by scipy's dense eigh of (K, M)."""
+    M, _, K = model.to_scipy()
+    return np.sqrt(sla.eigh(K.toarray(), M.toarray(), eigvals_only=True)) * model.frequency_unit
+
+
+@pytest.fixture(scope="module")
+def n14():
+    return granslepc.data.packing("N14")
+
+
+@pytest.fixture(scope="module")
+def slip14(n14):
+    model = LinearModel.from_packing(n14, friction="slip", damping=Damping("proportional", 0.0))
+    return model, undamped(model)
+
+
+# ----------------------------------------------------------------------------- units
+@pytest.mark.parametrize("friction", ["slip", "stick"])
+@pytest.mark.parametrize("damping", ["proportional", "contact"])
+def test_si_and_reduced_units_give_the_same_modes(n14, friction, damping):
+    """Guards against a wrong unit conversion at the boundary (frequency_unit, the time unit
+    in B, L0 for rotations) and against solvers whose accuracy depends on the scaling of the
+    coefficients: in SI with rotations as angles, M spans 1.7e-12 kg m^2 .. 4.2e-6 kg and K
+    1e-1 .. 1e6 (N/m, N m/rad), ten orders of magnitude, against O(1) in reduced units.
+    """
+    model = LinearModel.from_packing(n14, friction=friction, damping=Damping(damping, 2e-7))
+    M, B, K = model.to_scipy()
+    # reduced dofs q = S q_SI with S = 1 on translations, L0 on rotations (dof L0 theta)
+    bs = model.dofs_per_grain
+    S = sp.diags(np.where(np.tile(np.arange(bs), model.n_grains) < 3, 1.0, model.length_unit))
+    m0, k0, t0 = model.mass_unit, model.stiffness_unit, model.time_unit
+    si = QuadraticEigenproblem.from_matrices(S @ M @ S * m0, S @ B @ S * (k0 * t0),
+                                             S @ K @ S * k0)
+    nM, _, nK = si.norms
+    assert nK / nM > 1e10  # the raw SI problem really is badly scaled
+    reduced = QuadraticEigenproblem.from_model(model)
+    a = solve_modes(reduced, method="dense")
+    b = solve_modes(si, method="dense")
+    assert len(a) == len(b) == model.n_dof
+    # both bounds are below 5e-11, so agreeing to 1e-10 is what they guarantee
+    assert a.error_bound.max() < 5e-11 and b.error_bound.max() < 5e-11
+    i, j = match(a.omega, b.omega)
+    np.testing.assert_allclose(b.omega[j], a.omega[i], rtol=1e-10, atol=0)
+    # the PEP path as well, 8 modes between two of the middle ones
+    t = 0.5 * (a.omega[len(a) // 2] + a.omega[len(a) // 2 + 1])
+    pa = solve_modes(reduced, nev=8, target=t, method="pep")
+    pb = solve_modes(si, nev=8, target=t, method="pep")
+    i, j = match(pa.omega, pb.omega)
+    np.testing.assert_allclose(pb.omega[j], pa.omega[i], rtol=1e-10, atol=0)
+    if damping == "proportional":  # B = xi K detected in SI, and the same omega_n0
+        assert si.xi == pytest.approx(2e-7, rel=64 * EPS)
+        i, j = match(a.omega, b.omega)
+        np.testing.assert_allclose(b.omega_n0[j], a.omega_n0[i], rtol=1e-10, atol=0)
+
+
+# ----------------------------------------------------------------------------- xi sweep
+SWEEP = [1e-6, 1e-3, 0.1, 0.5, 0.9, 1.1, 2.0, 10.0, 30.0, 100.0,
+         pytest.param(300.0, marks=pytest.mark.xfail(strict=True, reason=HEAVY)),
+         pytest.param(1e3, marks=pytest.mark.xfail(strict=True, reason=HEAVY))]
+
+
+@pytest.mark.parametrize("factor", SWEEP)
+def test_xi_from_1e_6_to_1e3_xi_c(slip14, factor):
+    """Guards against losing accuracy or roots as damping goes from negligible (omega
+    nearly real) to overwhelming (every mode overdamped: a fast root -i xi w0^2 and a slow one
+    near -i/xi per mode, 4 a^2 = (xi w0)^2 apart, up to 1e9 here): every one of the 2n roots
+    found once, each within its reported error bound. xi_c = 2 / omega_min (lowest mode).
+    """
+    model, w0 = slip14
+    xi = factor * 2 / w0.min()
+    ms = solve_modes(model.with_xi(xi), method="dense")
+    exact = exact_roots(w0, xi)
+    assert_within_bounds(ms, exact, reference_error(w0, xi))
+    assert not ms.flagged.any()
+
+
+@pytest.mark.parametrize("factor", [0.1, 0.9, 1.1, 10.0])
+def test_xi_sweep_pep_near_a_target(slip14, factor):
+    """Guards against the PEP path failing where the dense one works across the damping
+    range: 6 modes near a target between two exact roots, each within its bound."""
+    model, w0 = slip14
+    xi = factor * 2 / w0.min()
+    exact = exact_roots(w0, xi)
+    half = np.sort_complex(exact[exact.real >= -1e-8 * np.abs(exact)])
+    target = 0.5 * (half[len(half) // 2] + half[len(half) // 2 + 1])
+    ms = solve_modes(model.with_xi(xi), nev=6, target=target, method="pep")
+    assert len(ms) == 6
+    i, j = match(ms.omega, exact)
+    err = np.abs(ms.omega[i] - exact[j]) / np.abs(exact[j])
+    assert np.all(err <= BOUND_FACTOR * ms.error_bound[i] + reference_error(w0, xi)[j])
+    # they are the 6 nearest the target among the exact half set
+    nearest = np.sort(np.abs(half - target))[:6]
+    np.testing.assert_allclose(np.sort(np.abs(ms.omega - target)), nearest, rtol=1e-8)
+
+
+@pytest.mark.parametrize("offset", [-1e-8, pytest.param(0.0, marks=pytest.mark.xfail(
+    strict=True, reason="granslepc.modes: at exactly xi_c the coalescing pair (|Re omega| ~ "
+    "6e-9 |omega| < AXIS_TOL) is folded onto the imaginary axis and merged as a duplicate: "
+    "the full set has 2n - 1 roots")), 1e-8])
+def test_xi_within_1e_8_of_xi_c(slip14, offset):
+    """Guards against returning a coalescing pair as precise: at xi_c (1 + offset) the
+    lowest mode's two roots meet at -i omega_0 (an exceptional point, defective, so no
+    backward-stable method gets more than ~sqrt(eps) there). Results stay finite and
+    bounded, every root is within its reported bound, and the two coalescing roots report
+    it: a condition number 1e3 times that of every other root and an error bound that
+    covers their error.
+    """
+    model, w0 = slip14
+    xi = (1 + offset) * 2 / w0.min()
+    ms = solve_modes(model.with_xi(xi), method="dense")
+    assert np.all(np.isfinite(ms.omega))
+    exact = exact_roots(w0, xi)
+    assert np.abs(ms.omega).max() <= 1.01 * np.abs(exact).max()  # bounded
+    err, kappa, bound, j = assert_within_bounds(ms, exact, reference_error(w0, xi))
+    critical = np.abs(exact[j] + 1j * w0.min()) < 1e-3 * w0.min()  # the lowest mode's pair
+    assert critical.sum() == 2
+    assert kappa[critical].min() > 1e3 * kappa[~critical].max()
+    assert bound[critical].min() > bound[~critical].max()  # reported as the least precise
+    # the PEP path near the exceptional point: the pair, each within its bound
+    target = -1j * w0.min() * (1 + 1e-3) + 1e-3 * w0.min()
+    pep = solve_modes(model.with_xi(xi), nev=2, target=target, method="pep")
+    i, jj = match(pep.omega, exact)
+    perr = np.abs(pep.omega[i] - exact[jj]) / np.abs(exact[jj])
+    assert np.all(perr <= BOUND_FACTOR * pep.error_bound[i] + reference_error(w0, xi)[jj])
+
+
+# ----------------------------------------------------------------------------- chains
+def chain_packing(radii, overlaps, width):
+    """A vertical column of grains on a wall grain (radii[0]), overlaps[i] between i and i+1.
+
+    Frictionless, no gravity: the overlaps are prescribed (not balanced), the z motion is
+    a chain of masses and Hertz springs; the lateral motions are floppy (zero modes).
+    """
+    radii = np.asarray(radii, float)
+    z = [radii[0]]
+    for i, d in enumerate(overlaps):
+        z.append(z[-1] + radii[i] + radii[i + 1] - d)
+    pos = np.column_stack([np.full(len(z), width / 2), np.full(len(z), width / 2), z])
+    fixed = np.zeros(len(z), bool)
+    fixed[0] = True
+    return Packing(positions=pos, radii=radii, fixed=fixed,
+                   box=[width, width, z[-1] + 2 * radii.max()], gravity=[0.0, 0.0, 0.0])
+
+
+def chain_frequencies(packing, grains=None):
+    """omega_n0 of the z chain, from the Hertz law: k = 2 E* sqrt(R* delta) per contact."""
+    grains = Grains() if grains is None else grains
+    r, z = packing.radii, packing.positions[:, 2]
+    delta = (r[:-1] + r[1:]) - np.diff(z)
+    k = 2 * grains.effective_young * np.sqrt(r[:-1] * r[1:] / (r[:-1] + r[1:]) * delta)
+    K = np.diag(k + np.append(k[1:], 0.0)) - np.diag(k[1:], 1) - np.diag(k[1:], -1)
+    m = grains.mass(r[1:])
+    return np.sqrt(sla.eigh(K, np.diag(m), eigvals_only=True)), delta, k
+
+
+def nonzero(ms, scale):
+    return ms.select(np.abs(ms.omega) > 1e-6 * scale)
+
+
+def test_polydisperse_chain_radius_ratio_1_to_10():
+    """Guards against assembly or scaling errors with unequal grains: radii 1 mm and 0.1 mm
+    alternate (masses 1000:1, R* of each contact 1/11 mm), so the reduced units (mean radius
+    and mass) are far from every grain, and omega_n0 spans a factor 142. Each chain root
+    (xi = 0.3 xi_c of the lowest mode: the upper modes are overdamped) is found once within
+    its bound, by the dense path and by the PEP near the lowest mode.
+    """
+    Rb, Rs = 1e-3, 1e-4
+    packing = chain_packing([Rb] + [Rs, Rb] * 3, [1e-3 * Rs] * 6, width=5e-3)
+    w0, delta, _ = chain_frequencies(packing)
+    xi = 0.3 * 2 / w0.min()
+    model = LinearModel.from_packing(packing, friction="slip", rattlers="keep",
+                                     regularization=0.0, damping=Damping("proportional", xi))
+    np.testing.assert_allclose(np.sort(model.network.overlaps), np.sort(delta), rtol=1e-12)
+    exact = exact_roots(w0, xi)
+    ms = nonzero(solve_modes(model, method="dense"), w0.min())
+    assert_within_bounds(ms, exact, reference_error(w0, xi))
+    target = exact[np.argmin(np.abs(exact))] * (1 + 1e-3)
+    pep = solve_modes(model, nev=1, target=target, method="pep")
+    i, j = match(pep.omega, exact)
+    err = np.abs(pep.omega[i] - exact[j]) / np.abs(exact[j])
+    assert np.all(err <= BOUND_FACTOR * pep.error_bound[i] + reference_error(w0, xi)[j])
+
+
+def test_nearly_disconnected_chain():
+    """Guards against a weak link being cut (taken for no contact, a rattler or a zero
+    mode) or its slow mode losing its digits: the upper three grains of a chain hang on one
+    contact 4096 times softer than the others (overlap 2^-48 m against 2^-24 m, all
+    positions exactly representable), so the lowest mode is 50 times below the next one and
+    |omega|^2 ||M|| is 1e-5 of ||K||. Each root is found once within its bound; the slow
+    one to 1e-11 relative.
+    """
+    R = 2.0 ** -10
+    overlaps = [2.0 ** -24] * 6
+    overlaps[3] = 2.0 ** -48
+    packing = chain_packing([R] * 7, overlaps, width=2.0 ** -7)
+    w0, delta, k = chain_frequencies(packing)
+    assert np.array_equal(delta, overlaps) and k.min() / k.max() == 2.0 ** -12
+    assert w0[1] / w0[0] > 40
+    xi = 0.3 * 2 / w0.max()
+    model = LinearModel.from_packing(packing, friction="slip", rattlers="keep",
+                                     regularization=0.0, damping=Damping("proportional", xi))
+    assert np.array_equal(np.sort(model.network.overlaps), np.sort(overlaps))
+    exact = exact_roots(w0, xi)
+    ms = nonzero(solve_modes(model, method="dense"), w0.min())
+    err, _, _, j = assert_within_bounds(ms, exact, reference_error(w0, xi))
+    slow = np.abs(np.abs(exact[j]) - w0[0]) < 1e-6 * w0[0]
+    assert slow.sum() == 2 and err[slow].max() < 1e-11
+    pep = solve_modes(model, nev=1, target=w0[0] * (1 + 1e-3), method="pep")
+    assert abs(pep.omega[0] - exact[np.argmin(np.abs(exact - w0[0]))]) < 1e-11 * w0[0]
+
+
+# ----------------------------------------------------------------------------- scaling
+def badly_scaled(damping_norm, n=40, seed=7):
+    """NLEVP-style: ||M|| ~ 1e-3, ||K|| ~ 1e9 (K a scaled second difference), B a random
+    positive semi-definite matrix of 2-norm ``damping_norm``."""
+    rng = np.random.default_rng(seed)
+    M = np.diag(rng.uniform(0.5e-3, 1e-3, n))
+    K = 0.25e9 * (np.diag(np.full(n, 2.0)) - np.diag(np.ones(n - 1), 1)
+                  - np.diag(np.ones(n - 1), -1))
+    Q = rng.standard_normal((n, n))
+    B = Q @ Q.T
+    return M, damping_norm * B / np.linalg.norm(B, 2), K
+
+
+def independent_backward_errors(ms, M, B, K):
+    """Tisseur's 2-norm backward error of each returned pair, computed here with numpy."""
+    nM, nB, nK = (np.linalg.norm(A, 2) for A in (M, B, K))
+    X = ms.gather_vectors()
+    return np.array([np.linalg.norm((w * w * M + 1j * w * B - K) @ x)
+                     / ((abs(w) ** 2 * nM + abs(w) * nB + nK) * np.linalg.norm(x))
+                     for w, x in zip(ms.omega, X.T, strict=True)])
+
+
+METHODS = ["dense", *[p if p != "jd" else pytest.param(p, marks=pytest.mark.xfail(
+    strict=True, reason="SLEPc's PEP JD converges to 0 of 6 pairs on the badly scaled "
+                        "problem (ConvergenceError), while it converges on the packings"))
+    for p in PEP_TYPES if p != "stoar"], "statespace"]
+
+
+@pytest.mark.parametrize("damping_norm", [1e-1, 1e3, 1e5])
+@pytest.mark.parametrize("method", METHODS)
+def test_badly_scaled_problem_to_machine_precision(method, damping_norm):
+    """Guards against methods that are backward stable only for well-scaled coefficients
+    (the companion linearization is not, unscaled: Higham, Li, Tisseur 2007): coefficient
+    norms 1e-3 (M) and 1e9 (K), damping light (1e-1), moderate (1e3 = sqrt(||M|| ||K||))
+    or heavy (1e5: overdamped modes). Asked for tol 1e-14, every pair has a backward error
+    at most 64 eps, checked here independently of granslepc's own figure.
+    """
+    M, B, K = badly_scaled(damping_norm)
+    prob = QuadraticEigenproblem.from_matrices(M, B, K)
+    every = solve_modes(prob, method="dense", tol=1e-14)
+    target = 0.5 * (every.omega[10] + every.omega[11])
+    if method == "dense":
+        ms = every
+        assert len(ms.full()) == 2 * prob.n
+    elif method == "statespace":
+        ms = solve_state_space(prob, nev=6, target=target, tol=1e-14)
+    else:
+        ms = solve_modes(prob, nev=6, target=target, method="pep", tol=1e-14,
+                         solver_parameters={"pep_type": method})
+    eta = independent_backward_errors(ms, M, B, K)
+    assert eta.max() <= 64 * EPS, eta.max()
+    np.testing.assert_allclose(ms.backward_error, eta, rtol=1e-3, atol=EPS)
+    if method != "dense":  # the same eigenvalues as the dense path, within both bounds
+        i, j = match(ms.omega, every.full().omega)
+        err = np.abs(ms.omega[i] - every.full().omega[j]) / np.abs(ms.omega[i])
+        assert np.all(err <= BOUND_FACTOR * (ms.error_bound[i] + every.full().error_bound[j]))
