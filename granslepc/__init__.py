@@ -40,6 +40,9 @@ _LAZY = {
     "ModeSet": "granslepc.modes",
     "solve_state_space": "granslepc.modes",
     "determinant_zeros": "granslepc.modes",
+    "effective_mass": "granslepc.effective_mass",
+    "EffectiveMass": "granslepc.effective_mass",
+    "shake": "granslepc.dem.shaking",
 }
 
 __all__ = ["__version__", "data", "Grains", "Packing", "GranslepcError", "InputError",

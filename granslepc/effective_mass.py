@@ -1,0 +1,743 @@
+"""The complex effective mass M~(omega) of a packing in a shaken cup.
+
+PHYSICS.md section 6 (Hu, Makse, Valenza, Johnson, eq. "effmass"). The cup
+(the wall grains) moves ``W e^{-i omega t}`` along z; moving the wall dofs to
+the right-hand side of the linearized dynamics gives
+
+    H(omega) u = f_w(omega) W,    H(omega) = -omega^2 M - i omega B + K,
+    f_w(omega) = -(K_mw - i omega B_mw) 1_wz,
+
+and the effective mass is ``M~(omega) = F/a - M_c = sum_i m_i u_{i,z} / W``
+(z translations of the mobile grains), ``M1 = Re M~``, ``M2 = Im M~``.
+
+Two ways to compute it, which must agree to solver precision:
+
+- ``method="direct"``: one sparse complex LU of H(omega) per frequency (PETSc
+  KSP ``preonly`` + PC ``lu`` with MUMPS, options prefix ``gs_meff_``); the
+  matrix object and its nonzero pattern are kept, so only the numeric
+  factorization is redone (SAME_NONZERO_PATTERN). The frequencies are split
+  across groups of MPI ranks (:func:`granslepc._mpi.split`), each group
+  solving its block on its own copy of H, or solved one after the other as one
+  distributed problem (``groups=1``); the results are gathered in frequency
+  order on every rank.
+- ``method="modal"``: from the eigenpairs ``P(omega_n) x_n = 0`` of
+  ``P(omega) = omega^2 M + i omega B - K = -H(omega)``. M, B, K are real
+  symmetric, so with the complex-symmetric normalization
+  ``x_n^T P'(omega_n) x_n = 1`` (``P' = 2 omega M + i B``, transpose without
+  conjugate) ``H(omega)^{-1} = sum_n x_n x_n^T / (omega_n - omega)`` over all
+  2n eigenvalues, and since ``f_w`` is linear in omega,
+
+      M~(omega) = sum_n r_n / (omega_n - omega) + c,
+      r_n = (m^T x_n)(x_n^T f_w(omega_n)),   c = -i sum_n (m^T x_n)(x_n^T B_mw 1_wz).
+
+  With every mode, c vanishes in exact arithmetic (``sum_n x_n x_n^T = 0`` for a
+  quadratic with non-singular M); it is computed and kept. Using
+  ``x_n^T H(omega_n) = 0`` and a rigid translation of grains and walls,
+  ``r_n = omega_n^2 (m^T x_n)^2``: undamped, the pair +-omega_n0 gives
+  ``Gamma_n^2 omega_n0^2 / (omega_n0^2 - omega^2)`` with Gamma_n = phi_n^T M 1_z
+  (PHYSICS.md section 6). The residues size the points of the paper's Fig. 5.
+  From a partial set (a window), c is the static correction
+  ``M~(0) - sum_n r_n / omega_n`` (exact at omega = 0, one LU of K), and the
+  truncation error is estimated by direct solves at check frequencies.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import sys
+import types
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from ._mpi import check_agree, mpi_comm, on_every_rank, split
+from .errors import AccuracyError, InputError
+
+__all__ = ["EffectiveMass", "effective_mass", "METHODS"]
+
+log = logging.getLogger(__name__)
+
+METHODS = ("direct", "modal", "dem")
+
+#: Frequencies are split across ranks (one copy of H per rank) up to this many dofs;
+#: above it the default is one distributed problem.
+SPLIT_MAX = 60000
+
+#: |Re omega| <= AXIS_TOL |omega|: a mode on the imaginary axis, its own mirror image
+#: (the convention of ModeSet.full()).
+AXIS_TOL = 1e-8
+
+#: Backward error above which a pair is taken not to belong to the model.
+FOREIGN_ETA = 1e-6
+
+#: Largest backward error accepted from a direct solve (LU with partial pivoting
+#: gives ~ n eps; MUMPS's static pivoting can lose a few digits more).
+DIRECT_ETA = 1e-9
+
+_ARRAY_KEYS = ("omega", "mass")
+_MODAL_KEYS = ("poles", "residues", "constant")
+_DEM_KEYS = ("amplitude", "linearity", "opened_contacts", "slipped_contacts")
+
+
+def _frozen(a, dtype):
+    a = np.array(a, dtype=dtype)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class EffectiveMass:
+    """The complex effective mass M~(omega) = M1 + i M2 at a set of frequencies.
+
+    Read-only; made by :func:`effective_mass` (direct or modal) or
+    :func:`granslepc.shake` (the DEM shaking experiment).
+
+    Attributes
+    ----------
+    omega : (k,) ndarray
+        Angular frequencies, rad/s, as asked (not sorted).
+    mass : (k,) complex ndarray
+        M~(omega) in kg (time dependence e^{-i omega t}; Im M~ >= 0 is dissipation).
+    method : {"direct", "modal", "dem"}
+    xi : float
+        Damping time of the model, s.
+    damping_model : str
+        "contact", "proportional" (or the DEM's "constant").
+    friction : {"slip", "stick"}
+    poles, residues : (m,) complex ndarray or None
+        Modal only: omega_n in rad/s and r_n in kg rad/s, so that
+        ``M~ = sum r_n / (omega_n - omega) + constant``.
+    constant : complex or None
+        Modal only, kg.
+    truncation : float or None
+        Modal from a partial mode set only: the largest |modal - direct| (kg)
+        at the check frequencies (an estimate of the truncation error, not a bound).
+    amplitude : float or None
+        DEM only: the cup amplitude W in m.
+    linearity : (k,) ndarray or None
+        DEM only: |M~(W) - M~(W/2)| / |M~(W)| (NaN where not checked).
+    opened_contacts, slipped_contacts : (k,) int ndarray or None
+        DEM only: contacts of the static state that opened, or reached the
+        Coulomb cap, during the run at each frequency (all zero for a valid
+        linear measurement).
+    info : dict
+        Diagnostics (time steps, solver options, ...); not part of
+        :meth:`to_arrays` nor of equality.
+    """
+
+    omega: np.ndarray
+    mass: np.ndarray
+    method: str
+    xi: float
+    damping_model: str
+    friction: str
+    poles: np.ndarray | None = None
+    residues: np.ndarray | None = None
+    constant: complex | None = None
+    truncation: float | None = None
+    amplitude: float | None = None
+    linearity: np.ndarray | None = None
+    opened_contacts: np.ndarray | None = None
+    slipped_contacts: np.ndarray | None = None
+    info: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise InputError(f"EffectiveMass.method must be one of {METHODS}, got "
+                             f"{self.method!r}")
+        set_ = object.__setattr__
+        omega = _frozen(self.omega, float).reshape(-1)
+        mass = _frozen(self.mass, complex).reshape(-1)
+        if omega.shape != mass.shape:
+            raise InputError(f"omega {omega.shape} and mass {mass.shape} must have the same "
+                             "shape")
+        set_(self, "omega", omega)
+        set_(self, "mass", mass)
+        set_(self, "xi", float(self.xi))
+        set_(self, "damping_model", str(self.damping_model))
+        set_(self, "friction", str(self.friction))
+        if self.method == "modal":
+            if self.poles is None or self.residues is None or self.constant is None:
+                raise InputError("a modal EffectiveMass needs poles, residues and constant")
+            poles = _frozen(self.poles, complex).reshape(-1)
+            residues = _frozen(self.residues, complex).reshape(-1)
+            if poles.shape != residues.shape:
+                raise InputError("poles and residues must have the same shape")
+            set_(self, "poles", poles)
+            set_(self, "residues", residues)
+            set_(self, "constant", complex(self.constant))
+            if self.truncation is not None:
+                set_(self, "truncation", float(self.truncation))
+        if self.method == "dem":
+            if self.amplitude is None:
+                raise InputError("a DEM EffectiveMass needs the amplitude")
+            set_(self, "amplitude", float(self.amplitude))
+            k = omega.shape
+            lin = np.full(k, np.nan) if self.linearity is None else self.linearity
+            set_(self, "linearity", _frozen(lin, float).reshape(k))
+            for name in ("opened_contacts", "slipped_contacts"):
+                v = getattr(self, name)
+                set_(self, name, _frozen(np.zeros(k, int) if v is None else v,
+                                         np.int64).reshape(k))
+        set_(self, "info", dict(self.info))
+
+    # -- the paper's quantities ---------------------------------------------
+    @property
+    def M1(self) -> np.ndarray:
+        """Re M~(omega), kg (elastic, in phase with the cup)."""
+        return self.mass.real
+
+    @property
+    def M2(self) -> np.ndarray:
+        """Im M~(omega), kg (dissipative, >= 0 for a passive packing)."""
+        return self.mass.imag
+
+    def __len__(self):
+        return int(self.omega.shape[0])
+
+    def evaluate(self, omega) -> np.ndarray:
+        """Modal only: the expansion ``sum r_n / (omega_n - omega) + c`` at other omega (rad/s)."""
+        if self.method != "modal":
+            raise InputError("evaluate needs a modal EffectiveMass (poles and residues)")
+        w = _check_omega(omega)
+        return _modal_sum(self.poles, self.residues, self.constant, w)
+
+    # -- serialisation --------------------------------------------------------
+    def to_arrays(self) -> dict:
+        """Plain numpy arrays, Python scalars and str (SI), the catalog's record."""
+        d = {"omega": np.array(self.omega), "mass": np.array(self.mass),
+             "method": self.method, "xi": self.xi, "damping_model": self.damping_model,
+             "friction": self.friction}
+        if self.method == "modal":
+            d.update(poles=np.array(self.poles), residues=np.array(self.residues),
+                     constant=complex(self.constant))
+            if self.truncation is not None:
+                d["truncation"] = float(self.truncation)
+        if self.method == "dem":
+            d.update(amplitude=float(self.amplitude), linearity=np.array(self.linearity),
+                     opened_contacts=np.array(self.opened_contacts),
+                     slipped_contacts=np.array(self.slipped_contacts))
+        return d
+
+    @classmethod
+    def from_arrays(cls, d) -> EffectiveMass:
+        """Rebuild from :meth:`to_arrays` output (e.g. read from a catalog)."""
+        need = set(_ARRAY_KEYS) | {"method", "xi", "damping_model", "friction"}
+        method = str(d.get("method", ""))
+        if method == "modal":
+            need |= set(_MODAL_KEYS)
+        elif method == "dem":
+            need |= set(_DEM_KEYS)
+        missing = sorted(need - set(d))
+        if missing:
+            raise InputError(f"EffectiveMass.from_arrays: missing keys {missing}")
+        kw = {k: d[k] for k in need}
+        kw["method"] = method
+        for key in ("xi", "amplitude", "truncation"):
+            if key in d and (key != "truncation" or method == "modal"):
+                kw[key] = float(np.asarray(d[key]))
+        for key in ("damping_model", "friction"):
+            kw[key] = str(np.asarray(d[key]).astype(str)) if not isinstance(d[key], str) \
+                else d[key]
+        if method == "modal":
+            kw["constant"] = complex(np.asarray(d["constant"]))
+        return cls(**kw)
+
+    def __eq__(self, other):
+        if not isinstance(other, EffectiveMass):
+            return NotImplemented
+        a, b = self.to_arrays(), other.to_arrays()
+        if a.keys() != b.keys():
+            return False
+        for key, va in a.items():
+            vb = b[key]
+            if isinstance(va, np.ndarray):
+                if va.shape != np.shape(vb) or not np.array_equal(va, vb, equal_nan=True):
+                    return False
+            elif va != vb and not (isinstance(va, float) and math.isnan(va) and math.isnan(vb)):
+                return False
+        return True
+
+    __hash__ = None
+
+    # -- output ---------------------------------------------------------------
+    def plot(self, ax=None, **kwargs):
+        """M1 and M2 against omega in the paper's units (10^3 rad/s, g). Returns the axes."""
+        if ax is None:
+            import matplotlib.pyplot as plt
+            ax = plt.figure().gca()
+        order = np.argsort(self.omega, kind="stable")
+        w = self.omega[order] / 1e3
+        style = {"marker": "o", "linestyle": "none"} if self.method == "dem" else {}
+        style.update(kwargs)
+        label = f"{self.method}, xi = {self.xi * 1e3:g} ms"
+        ax.plot(w, self.M1[order] * 1e3, label=f"M1 ({label})", **style)
+        ax.plot(w, self.M2[order] * 1e3, label=f"M2 ({label})", **style)
+        ax.set_xlabel(r"$\omega$ ($10^3$ rad/s)")
+        ax.set_ylabel(r"$\tilde M$ (g)")
+        ax.legend()
+        return ax
+
+    def __repr__(self):
+        if len(self) == 0:
+            return f"EffectiveMass(0 frequencies, method={self.method!r})"
+        return (f"EffectiveMass({len(self)} frequencies in [{self.omega.min():.6g}, "
+                f"{self.omega.max():.6g}] rad/s, method={self.method!r}, xi={self.xi:.6g} s, "
+                f"damping={self.damping_model!r}, friction={self.friction!r}"
+                + (f", {self.poles.size} poles" if self.method == "modal" else "")
+                + (f", W={self.amplitude:.3g} m" if self.method == "dem" else "") + ")")
+
+
+# -- helpers ----------------------------------------------------------------------
+
+def _check_omega(omega, positive=False) -> np.ndarray:
+    """Omega as a 1-d float array, finite and >= 0 (> 0 if ``positive``), or InputError."""
+    try:
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+    except (TypeError, ValueError):
+        raise InputError(f"omega must be real frequencies in rad/s, got {omega!r}") from None
+    if w.ndim != 1 or w.size == 0:
+        raise InputError(f"omega must be a non-empty 1-d array of rad/s, got shape {w.shape}")
+    if not np.isfinite(w).all():
+        raise InputError("omega must be finite; got " + repr(w[~np.isfinite(w)][:3]))
+    bad = w <= 0 if positive else w < 0
+    if bad.any():
+        raise InputError(f"omega must be {'> 0' if positive else '>= 0'} rad/s (omega = 0 is "
+                         f"the static limit), got {w[bad][:3]}")
+    return w
+
+
+def _modal_sum(poles, residues, constant, omega, chunk=256):
+    """sum_n r_n / (omega_n - omega) + c for each omega, in chunks of frequencies."""
+    out = np.empty(omega.shape, complex)
+    for s in range(0, omega.size, chunk):
+        w = omega[s:s + chunk]
+        out[s:s + chunk] = (residues[None, :] / (poles[None, :] - w[:, None])).sum(axis=1)
+    return out + constant
+
+
+def _local_rows(A) -> sp.csr_matrix:
+    """The rows of a PETSc AIJ matrix this rank owns, scipy CSR (n_local, n), real."""
+    r0, r1 = A.getOwnershipRange()
+    indptr, indices, data = A.getValuesCSR()
+    return sp.csr_matrix((np.asarray(data).real, indices, indptr), shape=(r1 - r0, A.getSize()[1]))
+
+
+def _model_parts(model):
+    """(K, B, M) local rows, (k_wall, b_wall, weights) local entries, reduced units.
+
+    b_wall = B_mw 1_wz = xi_reduced C_mw 1_wz, so that f_w(w) = -(k_wall - i w b_wall).
+    """
+    for name in ("K", "B", "M", "wall_stiffness", "wall_damping", "mass_weights",
+                 "time_unit", "mass_unit"):
+        if not hasattr(model, name):
+            raise InputError("effective_mass needs a LinearModel (its wall coupling and "
+                             f"mass weights); got {type(model).__name__}")
+    mats = tuple(_local_rows(A) for A in (model.K, model.B, model.M))
+    kw = np.array(model.wall_stiffness.getArray(readonly=True)).real
+    bw = np.array(model.wall_damping.getArray(readonly=True)).real * model.xi_reduced
+    mw = np.array(model.mass_weights.getArray(readonly=True)).real
+    return mats, (kw, bw, mw)
+
+
+@contextlib.contextmanager
+def _inserted(prefix, parameters):
+    """Put ``parameters`` under ``prefix`` into the options database unless already set."""
+    from ._petsc import PETSc
+    opts = PETSc.Options()
+    added = []
+    try:
+        for key, value in dict(parameters or {}).items():
+            name = prefix + str(key).lstrip("-").removeprefix(prefix)
+            if opts.hasName(name):
+                continue  # the command line wins
+            opts.setValue(name, None if value is None else
+                          ("true" if value is True else "false" if value is False else str(value)))
+            added.append(name)
+        yield
+    finally:
+        for name in added:
+            opts.delValue(name)
+
+
+class _FrequencySolver:
+    """H(w) = K - w^2 M - i w B on a communicator, refactorized per frequency.
+
+    Built from this rank's rows of K, B, M (scipy CSR with global columns) and
+    the local entries of the wall vectors; one AIJ matrix holds the union of
+    their patterns, its values are overwritten per frequency, and the KSP
+    (preonly + LU, MUMPS by default) keeps the symbolic factorization.
+    Collective on comm.
+    """
+
+    def __init__(self, comm, K, B, M, kw, bw, mw, prefix, parameters):
+        from ._petsc import PETSc
+        self.comm = comm
+        n = K.shape[1]
+        nloc = K.shape[0]
+        pattern = (abs(K) + abs(B) + abs(M)).tocsr()
+        pattern.sort_indices()
+        lo = comm.tompi4py().exscan(nloc) if comm.getSize() > 1 else 0
+        lo = int(lo or 0)
+        rows = np.repeat(np.arange(lo, lo + nloc, dtype=np.int64), np.diff(pattern.indptr))
+        key = rows * n + pattern.indices
+
+        def aligned(A):
+            A = A.tocoo()
+            k = (A.row.astype(np.int64) + lo) * n + A.col
+            out = np.zeros(pattern.nnz)
+            np.add.at(out, np.searchsorted(key, k), A.data)
+            return out
+
+        self._k, self._b, self._m = aligned(K), aligned(B), aligned(M)
+        self._ip = pattern.indptr.astype(PETSc.IntType)
+        self._ii = pattern.indices.astype(PETSc.IntType)
+        self._data = np.zeros(pattern.nnz, dtype=PETSc.ScalarType)
+        H = PETSc.Mat().createAIJ(((nloc, n), (nloc, n)), csr=(self._ip, self._ii, self._data),
+                                  comm=comm)
+        H.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
+        H.assemble()
+        H.setOption(PETSc.Mat.Option.SYMMETRIC, True)  # complex symmetric, not Hermitian
+        self.H = H
+        self._kw, self._bw = kw, bw
+        self.f = H.createVecLeft()
+        self.u = H.createVecRight()
+        self.r = H.createVecLeft()
+        self.weights = H.createVecLeft()
+        self.weights.getArray()[:] = mw
+        self._norm_parts = [comm.tompi4py().allreduce(_inf_norm(X), op=_max())
+                            for X in (K, B, M)]
+        ksp = PETSc.KSP().create(comm)
+        ksp.setOptionsPrefix(prefix)
+        ksp.setType(PETSc.KSP.Type.PREONLY)
+        pc = ksp.getPC()
+        pc.setType(PETSc.PC.Type.LU)
+        pc.setFactorSolverType("mumps")
+        ksp.setOperators(H)
+        with _inserted(prefix, parameters):
+            ksp.setFromOptions()
+        self.ksp = ksp
+        self.options = {"ksp_type": ksp.getType(), "pc_type": pc.getType(),
+                        "pc_factor_mat_solver_type": pc.getFactorSolverType()
+                        if pc.getType() in ("lu", "cholesky") else None}
+
+    def solve(self, w: float) -> complex:
+        """Sum_i m_i u_i,z of H(w) u = f_w(w), reduced units; w reduced. Collective."""
+        from ._petsc import PETSc
+        np.subtract(self._k, w * w * self._m, out=self._data)
+        self._data -= (1j * w) * self._b
+        self.H.setValuesCSR(self._ip, self._ii, self._data)
+        self.H.assemble()
+        f = self.f.getArray()
+        f[:] = -(self._kw - 1j * w * self._bw)
+        del f
+        self.ksp.setOperators(self.H)
+        try:
+            self.ksp.solve(self.f, self.u)
+        except PETSc.Error as exc:
+            raise InputError(f"H(omega) could not be factorized at omega = {w:.6g} (reduced "
+                             f"units): {exc}; it is singular at an undamped mode frequency "
+                             "(add damping or move omega)") from None
+        reason = self.ksp.getConvergedReason()
+        if reason < 0:
+            raise InputError(f"the LU solve of H(omega) failed at omega = {w:.6g} (reduced "
+                             f"units), KSP reason {reason}: H is singular there (an undamped "
+                             "mode frequency, or a floppy packing)")
+        # backward error of the solve, infinity norms (cheap: one product)
+        self.H.mult(self.u, self.r)
+        self.r.axpy(-1.0, self.f)
+        nk, nb, nm = self._norm_parts
+        normH = nk + abs(w) * nb + w * w * nm
+        eta = self.r.norm(PETSc.NormType.INFINITY) / (
+            normH * self.u.norm(PETSc.NormType.INFINITY) + self.f.norm(PETSc.NormType.INFINITY))
+        if not eta <= DIRECT_ETA:
+            raise AccuracyError(f"the LU solve of H(omega) at omega = {w:.6g} (reduced) has "
+                                f"backward error {eta:.2e} > {DIRECT_ETA:g}: H is nearly "
+                                "singular there")
+        self.last_eta = float(eta)
+        return complex(self.weights.tDot(self.u))
+
+    def destroy(self):
+        for obj in (self.ksp, self.H, self.f, self.u, self.r, self.weights):
+            obj.destroy()
+
+
+def _inf_norm(A) -> float:
+    """Max row sum of |A| (an upper bound of the 2-norm of a symmetric A)."""
+    return float(np.asarray(abs(A).sum(axis=1)).max(initial=0.0))
+
+
+def _max():
+    from mpi4py import MPI
+    return MPI.MAX
+
+
+def _gather_rows(mpi, A: sp.csr_matrix) -> sp.csr_matrix:
+    """All rows of a row-distributed scipy CSR on every rank."""
+    parts = mpi.allgather(A)
+    return sp.vstack(parts, format="csr")
+
+
+def _sweep(model, w, groups, prefix, parameters, progress):
+    """M~ (reduced mass units) at reduced frequencies w, on every rank, in order."""
+    from ._petsc import PETSc
+    mpi = mpi_comm(model.comm)
+    (K, B, M), (kw, bw, mw) = _model_parts(model)
+    if groups is None:
+        groups = mpi.size if (mpi.size > 1 and model.n_dof <= SPLIT_MAX) else 1
+    if isinstance(groups, bool) or int(groups) != groups or not 1 <= groups <= mpi.size:
+        raise InputError(f"groups must be an integer in [1, {mpi.size}], got {groups!r}")
+    groups = int(groups)
+    blocks = np.array_split(np.arange(w.size), groups)
+    if groups == 1:
+        comm, color, sub = model.comm, 0, None
+    else:
+        K, B, M = (_gather_rows(mpi, A) for A in (K, B, M))
+        kw, bw, mw = (np.concatenate(mpi.allgather(v)) for v in (kw, bw, mw))
+        sub, color = split(mpi, groups)
+        comm = PETSc.Comm(sub)
+        probe = PETSc.Vec().createMPI(model.n_dof, comm=comm)
+        r0, r1 = probe.getOwnershipRange()
+        probe.destroy()
+        K, B, M = K[r0:r1], B[r0:r1], M[r0:r1]
+        kw, bw, mw = kw[r0:r1], bw[r0:r1], mw[r0:r1]
+    mine = blocks[color]
+    solver = _FrequencySolver(comm, K, B, M, kw, bw, mw, prefix, parameters)
+    out = np.empty(mine.size, complex)
+    worst = [0.0]
+
+    def work():
+        for done, i in enumerate(mine, start=1):
+            out[done - 1] = solver.solve(float(w[i]))
+            worst[0] = max(worst[0], solver.last_eta)
+            if progress is not None:
+                progress(done, mine.size)
+
+    try:
+        if groups == 1:
+            work()
+        else:
+            on_every_rank(sub, work)
+    finally:
+        options = dict(solver.options)
+        solver.destroy()
+        if sub is not None:
+            sub.Free()
+    if groups == 1:
+        values = out
+    else:
+        # every group's rank 0 holds its block; gather in frequency order
+        lead = mpi.allgather((color, out if comm.getRank() == 0 else None))
+        values = np.empty(w.size, complex)
+        for c, vals in lead:
+            if vals is not None:
+                values[blocks[c]] = vals
+    eta = mpi.allreduce(worst[0], op=_max())
+    return values, {"groups": groups, "max_backward_error": eta, "options": options}
+
+
+# -- modal expansion --------------------------------------------------------------
+
+def _dense_columns(A, X):
+    return np.asarray(A @ X)
+
+
+def _residues(model, modes, mpi):
+    """Poles, residues and the constant (reduced units) of the full expansion of a ModeSet.
+
+    Returns (poles, residues, constant_terms, eta) for every mode and mirror
+    image; columns are split across ranks, results gathered.
+    """
+    if getattr(modes, "vectors", None) is None and not hasattr(modes, "gather_vectors"):
+        raise InputError(f"modes must be a ModeSet, got {type(modes).__name__}")
+    if modes.vectors is None:
+        raise InputError("the ModeSet has no eigenvectors (solve_modes(..., vectors=True) "
+                         "keeps them); the modal expansion needs them")
+    fu = float(model.frequency_unit)
+    if not math.isclose(float(modes.frequency_unit), fu, rel_tol=1e-12):
+        raise InputError(f"the modes belong to another model: their frequency unit "
+                         f"{modes.frequency_unit:.9g} rad/s differs from this model's "
+                         f"{fu:.9g} rad/s (other packing or friction)")
+    X = np.asarray(modes.gather_vectors())
+    if X.shape[0] != model.n_dof:
+        raise InputError(f"the modes belong to another model: their vectors have "
+                         f"{X.shape[0]} entries, this model has {model.n_dof} dofs")
+    w = np.asarray(modes.omega, complex) / fu
+    (K, B, M), (kw, bw, mw) = _model_parts(model)
+    K, B, M = (_gather_rows(mpi, A) for A in (K, B, M))
+    kw, bw, mw = (np.concatenate(mpi.allgather(v)) for v in (kw, bw, mw))
+    cols = np.array_split(np.arange(w.size), mpi.size)[mpi.rank]
+    Xc, wc = X[:, cols], w[cols]
+    KX, BX, MX = (_dense_columns(A, Xc) for A in (K, B, M))
+    norms = [_inf_norm(A) for A in (K, B, M)]
+    R = (wc**2)[None, :] * MX + (1j * wc)[None, :] * BX - KX
+    xnorm = np.linalg.norm(Xc, axis=0)
+    eta = np.linalg.norm(R, axis=0) / ((np.abs(wc)**2 * norms[2] + np.abs(wc) * norms[1]
+                                        + norms[0]) * np.where(xnorm > 0, xnorm, 1.0))
+    d = 2.0 * wc * np.einsum("ij,ij->j", Xc, MX) + 1j * np.einsum("ij,ij->j", Xc, BX)
+    a = mw @ Xc
+    b = -(kw @ Xc - 1j * wc * (bw @ Xc))
+    q = bw @ Xc
+    scale = 2.0 * np.abs(wc) * np.einsum("ij,ij->j", np.abs(Xc), np.abs(MX)) \
+        + np.einsum("ij,ij->j", np.abs(Xc), np.abs(BX))
+    parts = mpi.allgather((eta, d, a, b, q, scale))
+    eta, d, a, b, q, scale = (np.concatenate([p[k] for p in parts]) for k in range(6))
+    bad = ~(eta <= FOREIGN_ETA)
+    if bad.any():
+        worst = int(np.argmax(np.where(np.isfinite(eta), eta, np.inf)))
+        raise InputError(f"the modes belong to another model: {int(bad.sum())} of {w.size} "
+                         f"pairs have backward error up to {eta[worst]:.2e} against this "
+                         f"model's M, B, K (> {FOREIGN_ETA:g}; e.g. omega = "
+                         f"{w[worst] * fu:.6g} rad/s). Solve the modes of this model "
+                         "(same packing, friction, damping model and xi)")
+    defective = ~(np.abs(d) > 1e3 * np.finfo(float).eps * scale)
+    if defective.any():
+        k = int(np.flatnonzero(defective)[0])
+        raise InputError(f"the mode at omega = {w[k] * fu:.6g} rad/s is defective (x^T P' x "
+                         "= 0: a critically damped mode at an exceptional point, or a "
+                         "zero mode with B x = 0); the modal expansion with simple poles does "
+                         "not exist there: use method='direct'")
+    r = a * b / d
+    c = -1j * a * q / d
+    poles = w
+    if modes.is_half:
+        # mirror images -conj(w), vector conj(x): residue -conj(r), constant term conj(c)
+        off = np.abs(w.real) > AXIS_TOL * np.abs(w)
+        poles = np.concatenate([w, -np.conj(w[off])])
+        r = np.concatenate([r, -np.conj(r[off])])
+        c = np.concatenate([c, np.conj(c[off])])
+    return poles, r, c, float(eta.max(initial=0.0))
+
+
+def effective_mass(model, omega, *, method="direct", modes=None, comm=None, groups=None,
+                   check=3, options_prefix="gs_meff_", solver_parameters=None,
+                   progress=None) -> EffectiveMass:
+    """The complex effective mass M~(omega) of a linear model (PHYSICS.md section 6).
+
+    Parameters
+    ----------
+    model : LinearModel
+        The packing's linear model (its damping and friction are used).
+    omega : float or array_like, shape (k,)
+        Angular frequencies in rad/s, finite and >= 0; omega = 0 is the static
+        limit (the mobile mass).
+    method : {"direct", "modal"}
+        "direct": a sparse LU of H(omega) per frequency. "modal": the expansion
+        over ``modes`` (no linear solve when the set is complete).
+    modes : ModeSet, optional
+        Modal only: eigenpairs of this model with vectors
+        (:func:`granslepc.modes.solve_modes`), the Re omega >= 0 half or both
+        halves. Complete (all 2n eigenvalues): the exact expansion. Partial (a
+        window): the static correction c = M~(0) - sum r_n / omega_n (one LU of
+        K) and a truncation estimate from direct solves at ``check``
+        frequencies (the smallest, the largest and evenly spaced between).
+    comm : mpi4py or PETSc communicator, optional
+        Must be the model's (default).
+    groups : int, optional
+        Direct: number of rank groups the frequencies are split across, each
+        with its own copy of H; 1 solves one distributed problem per frequency.
+        Default: one group per rank up to SPLIT_MAX dofs, else 1.
+    check : int
+        Modal from a partial set: number of direct check frequencies (>= 1).
+    options_prefix : str
+        PETSc options prefix of the KSP (command line wins), e.g.
+        ``-gs_meff_pc_factor_mat_solver_type superlu_dist``.
+    solver_parameters : dict, optional
+        KSP/PC options without the prefix, inserted around setFromOptions.
+    progress : callable, optional
+        ``progress(done, total)`` after each direct solve, on every rank, with
+        the counts of that rank's group (rank 0's calls suffice for a bar).
+
+    Returns
+    -------
+    EffectiveMass
+        Identical on every rank; M~ in kg.
+
+    Raises
+    ------
+    InputError
+        Negative or non-finite omega, an unknown method, modes missing or from
+        another model, a model without wall contacts, H(omega) singular.
+    AccuracyError
+        A direct solve with a backward error above DIRECT_ETA.
+
+    Notes
+    -----
+    Collective on the model's communicator. The direct cost is one numeric LU
+    factorization per frequency (the symbolic analysis is done once); the
+    modal cost is three sparse products with the eigenvectors plus
+    O(k x 2n) for the sum.
+    """
+    w = _check_omega(omega)
+    if method not in ("direct", "modal"):
+        raise InputError(f"method must be 'direct' or 'modal', got {method!r}")
+    if not isinstance(options_prefix, str) or not options_prefix:
+        raise InputError("options_prefix must be a non-empty string such as 'gs_meff_'")
+    if not hasattr(model, "wall_force") or not hasattr(model, "comm"):
+        raise InputError("effective_mass needs a LinearModel (its wall coupling and mass "
+                         f"weights); got {type(model).__name__}")
+    mpi = mpi_comm(model.comm)
+    if comm is not None:
+        from mpi4py import MPI
+        if MPI.Comm.Compare(mpi, mpi_comm(comm)) not in (MPI.IDENT, MPI.CONGRUENT):
+            raise InputError("comm differs from the communicator of the model's matrices")
+    check_agree(mpi, "effective_mass", omega=w, method=method, groups=groups)
+    kw_norm = model.wall_stiffness.norm()
+    if not kw_norm > 0:
+        raise InputError("the model has no contact with the walls (K_mw 1_wz = 0): the "
+                         "shaken cup does not touch the packing")
+    tu, mu = float(model.time_unit), float(model.mass_unit)
+    common = {"xi": float(model.xi), "damping_model": str(model.damping.model),
+              "friction": str(model.friction)}
+    if method == "direct":
+        if modes is not None:
+            raise InputError("modes are used by method='modal' only")
+        values, info = _sweep(model, w * tu, groups, options_prefix, solver_parameters,
+                              progress)
+        return EffectiveMass(omega=w, mass=values * mu, method="direct", info=info, **common)
+
+    if modes is None:
+        raise InputError("method='modal' needs modes= (a ModeSet of this model with vectors)")
+    poles, r, c, eta = _residues(model, modes, mpi)
+    fu = float(model.frequency_unit)
+    complete = poles.size == 2 * model.n_dof
+    info = {"modes": int(poles.size), "complete": bool(complete), "max_backward_error": eta}
+    if complete:
+        constant = complex(c.sum())
+        truncation = None
+    else:
+        if not (isinstance(check, (int, np.integer)) and not isinstance(check, bool)
+                and check >= 1):
+            raise InputError(f"check must be an integer >= 1, got {check!r}")
+        static, _ = _sweep(model, np.zeros(1), groups, options_prefix, solver_parameters,
+                           None)
+        constant = complex(static[0] - (r / poles).sum())
+        probe = np.unique(np.quantile(w, np.linspace(0.0, 1.0, int(check))))
+        direct, _ = _sweep(model, probe * tu, groups, options_prefix, solver_parameters, None)
+        modal = _modal_sum(poles, r, constant, probe * tu)
+        truncation = float(np.abs(modal - direct).max() * mu)
+        info.update(check_omega=probe, check_error=np.abs(modal - direct) * mu)
+        log.info("modal effective mass from %d of %d eigenvalues: truncation estimate "
+                 "%.3g kg", poles.size, 2 * model.n_dof, truncation)
+    mass = _modal_sum(poles, r, constant, w * tu) * mu
+    return EffectiveMass(omega=w, mass=mass, method="modal", poles=poles * fu,
+                         residues=r * mu * fu, constant=constant * mu, truncation=truncation,
+                         info=info, **common)
+
+
+class _CallableModule(types.ModuleType):
+    """The module, callable as :func:`effective_mass`.
+
+    ``granslepc.effective_mass`` names both this module and its main function:
+    once the module is imported, Python binds the package attribute to the
+    module, so the module itself must behave as the function.
+    """
+
+    def __call__(self, *args, **kwargs):
+        return effective_mass(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule
