@@ -5,9 +5,13 @@
 - :class:`DemDamping`: the contact dashpots (constant, proportional, contact).
 - :func:`generate_packing`: random insertion, frictionless jamming, walls,
   gravity settling (Hu, Makse, Valenza, Johnson, "DEM SIMULATIONS").
+- :func:`shake`: the effective mass measured by shaking the cup (sinusoidal
+  lock-in or broadband chirp).
 """
 
 from .protocol import ProtocolSettings, generate_packing
+from .shaking import shake
 from .simulation import Contacts, DemDamping, Simulation
 
-__all__ = ["Simulation", "DemDamping", "Contacts", "generate_packing", "ProtocolSettings"]
+__all__ = ["Simulation", "DemDamping", "Contacts", "generate_packing", "ProtocolSettings",
+           "shake"]

@@ -41,7 +41,7 @@ from .._numba import ensure_cache
 
 ensure_cache(__file__)  # a writable numba cache for the cache=True kernels below
 
-__all__ = ["contact_forces", "advance", "fire"]
+__all__ = ["contact_forces", "normal_forces", "advance", "advance_implicit", "fire"]
 
 # indices into the ``stats`` output array of contact_forces
 ELASTIC, POWER, SLIP, NCONTACT = 0, 1, 2, 3
@@ -464,3 +464,230 @@ def fire(nmax, x, v, F, x_build, half_skin, inv_m, k_floor, mass_factor, max_mov
             if e0 * e0 + e1 * e1 + e2 * e2 > h2:
                 return -step
     return nmax
+
+
+@nb.njit(cache=True)
+def normal_forces(x, radii, pi, pj, ps, box, fn_out, delta_out, estar, F, stats):
+    """Frictionless Hertz forces of all pairs (no tangential history, no torques).
+
+    The frictionless ("slip") counterpart of :func:`contact_forces` without
+    dashpots: ``F`` is overwritten with the normal contact forces, ``stats``
+    receives the elastic energy and the contact count (power and slip zero).
+    """
+    n = x.shape[0]
+    for i in range(n):
+        F[i, 0] = 0.0
+        F[i, 1] = 0.0
+        F[i, 2] = 0.0
+    elastic = 0.0
+    ncont = 0
+    for k in range(pi.shape[0]):
+        i = pi[k]
+        j = pj[k]
+        d0 = x[j, 0] + ps[k, 0] * box[0] - x[i, 0]
+        d1 = x[j, 1] + ps[k, 1] * box[1] - x[i, 1]
+        d2 = x[j, 2] + ps[k, 2] * box[2] - x[i, 2]
+        r2 = d0 * d0 + d1 * d1 + d2 * d2
+        rsum = radii[i] + radii[j]
+        if r2 >= rsum * rsum:
+            fn_out[k] = 0.0
+            delta_out[k] = rsum - math.sqrt(r2)
+            continue
+        r = math.sqrt(r2)
+        ncont += 1
+        delta = rsum - r
+        rstar = radii[i] * radii[j] / rsum
+        fn = 4.0 / 3.0 * estar * math.sqrt(rstar * delta) * delta
+        fn_out[k] = fn
+        delta_out[k] = delta
+        elastic += 0.4 * fn * delta
+        s = fn / r
+        F[j, 0] += s * d0
+        F[j, 1] += s * d1
+        F[j, 2] += s * d2
+        F[i, 0] -= s * d0
+        F[i, 1] -= s * d1
+        F[i, 2] -= s * d2
+    stats[ELASTIC] = elastic
+    stats[POWER] = 0.0
+    stats[SLIP] = 0.0
+    stats[NCONTACT] = ncont
+
+
+@nb.njit(cache=True)
+def _lu_solve(Lp, Li, Lx, Up, Ui, Ux, Ud, perm_r, perm_c, b, y, out):
+    """Solve A out = b with SuperLU's Pr A Pc = L U (CSC factors, L unit lower, Ud = diag U)."""
+    n = b.shape[0]
+    for i in range(n):
+        y[perm_r[i]] = b[i]
+    for c in range(n):  # forward: L unit lower triangular, diagonal stored first
+        yc = y[c]
+        if yc != 0.0:
+            for q in range(Lp[c], Lp[c + 1]):
+                r = Li[q]
+                if r > c:
+                    y[r] -= Lx[q] * yc
+    for c in range(n - 1, -1, -1):  # backward: U upper triangular
+        yc = y[c] / Ud[c]
+        y[c] = yc
+        if yc != 0.0:
+            for q in range(Up[c], Up[c + 1]):
+                r = Ui[q]
+                if r < c:
+                    y[r] -= Ux[q] * yc
+    for i in range(n):
+        out[i] = y[perm_c[i]]
+
+
+@nb.njit(cache=True)
+def advance_implicit(nsteps, dt, x, v, w, F, T, x_build, half_skin, inv_m, inv_I, mobile,
+                     masses, inertia, gravity, wall_ref, wall_targets, radii, pi, pj, ps, box,
+                     ft, fn_out, delta_out, estar, gstar, mu, rot, du, dth, Fd, Td, stats,
+                     energy, mdofs, Lp, Li, Lx, Up, Ui, Ux, Ud, perm_r, perm_c, Bp, Bi, Bx, bw,
+                     rhs, ybuf, sol, fdbuf, state, closed0, opened, slipped, trace):
+    """Steps of velocity Verlet with the linear dashpots treated implicitly.
+
+    The scheme (Newmark beta = 0, gamma = 1/2 with the damping force at the
+    new velocity, i.e. central differences with averaged-velocity damping),
+    second order, stable for omega_max dt < 2 whatever the damping:
+
+        v_half = v_n + dt/2 a_n,   x_{n+1} = x_n + dt v_half,
+        (M + dt/2 B_mm) v_{n+1} = M v_half + dt/2 (F_s(x_{n+1}) + m g - B_mw v_w(t_{n+1})),
+        M a_{n+1} = F_s(x_{n+1}) + m g - B_mm v_{n+1} - B_mw v_w(t_{n+1}).
+
+    F_s are the DEM's spring forces (Hertz, and incremental Mindlin with the
+    Coulomb cap when ``rot``; frictionless normal forces otherwise, with no
+    tangential history and no rotations). B is the frozen dashpot matrix
+    (generalized velocities v, and w when ``rot``, per grain; rows all dofs,
+    ``Bp, Bi, Bx`` CSR with columns the mobile dofs ``mdofs``), ``bw`` (3,
+    n_dofs) its columns summed over the wall dofs of each axis (the walls move
+    rigidly). (M + dt/2 B_mm) is factored once (``Lp ... perm_c``, SuperLU).
+    The walls go to ``wall_ref + wall_targets[k + 1]`` at step k with the
+    central-difference velocity. F/T hold total forces (dashpots included) on
+    entry and exit; fixed grains get the force of the grains on them.
+    ``energy``: [dissipated, wall work]; ``state[0]`` the dashpot power of the
+    last step (trapezoidal dissipated energy). ``opened[k]`` / ``slipped[k]``
+    are set for pairs in contact at the start (``closed0``) whose overlap
+    vanished, or whose tangential force reached the Coulomb cap. If
+    ``trace`` has rows, ``trace[k]`` receives the total force on the fixed
+    grains after step k. Returns the number of steps done (stops early when a
+    grain left its half skin).
+    """
+    n = x.shape[0]
+    bs = 6 if rot else 3
+    hdt = 0.5 * dt
+    h2 = half_skin * half_skin
+    nm = mdofs.shape[0]
+    done = 0
+    for step in range(nsteps):
+        vw0 = (wall_targets[step + 2, 0] - wall_targets[step, 0]) / (2.0 * dt)
+        vw1 = (wall_targets[step + 2, 1] - wall_targets[step, 1]) / (2.0 * dt)
+        vw2 = (wall_targets[step + 2, 2] - wall_targets[step, 2]) / (2.0 * dt)
+        for i in range(n):
+            if mobile[i]:
+                for a in range(3):
+                    v[i, a] += hdt * F[i, a] * inv_m[i]
+                    du[i, a] = v[i, a] * dt
+                    x[i, a] += du[i, a]
+                if rot:
+                    for a in range(3):
+                        w[i, a] += hdt * T[i, a] * inv_I[i]
+                        dth[i, a] = w[i, a] * dt
+            else:
+                for a in range(3):
+                    xn = wall_ref[i, a] + wall_targets[step + 1, a]
+                    du[i, a] = xn - x[i, a]
+                    energy[1] -= 0.5 * F[i, a] * du[i, a]
+                    x[i, a] = xn
+                    dth[i, a] = 0.0
+                    w[i, a] = 0.0
+                v[i, 0] = vw0
+                v[i, 1] = vw1
+                v[i, 2] = vw2
+        if rot:
+            contact_forces(x, du, dth, v, w, radii, pi, pj, ps, box, ft, fn_out, delta_out,
+                           estar, gstar, mu, 0, 0.0, 0.0, F, T, Fd, Td, stats)
+            energy[0] += stats[SLIP]
+        else:
+            normal_forces(x, radii, pi, pj, ps, box, fn_out, delta_out, estar, F, stats)
+        # right-hand side over the mobile dofs
+        for q in range(nm):
+            dof = mdofs[q]
+            i = dof // bs
+            c = dof % bs
+            wall = vw0 * bw[0, dof] + vw1 * bw[1, dof] + vw2 * bw[2, dof]
+            if c < 3:
+                f = F[i, c] + masses[i] * gravity[c]
+                rhs[q] = masses[i] * v[i, c] + hdt * (f - wall)
+            else:
+                rhs[q] = inertia[i] * w[i, c - 3] + hdt * (T[i, c - 3] - wall)
+        _lu_solve(Lp, Li, Lx, Up, Ui, Ux, Ud, perm_r, perm_c, rhs, ybuf, sol)
+        for q in range(nm):
+            dof = mdofs[q]
+            i = dof // bs
+            c = dof % bs
+            if c < 3:
+                v[i, c] = sol[q]
+            else:
+                w[i, c - 3] = sol[q]
+        # dashpot forces -B v on every dof (walls included), and their power
+        nd = Bp.shape[0] - 1
+        power = 0.0
+        for r in range(nd):
+            s = vw0 * bw[0, r] + vw1 * bw[1, r] + vw2 * bw[2, r]
+            for q in range(Bp[r], Bp[r + 1]):
+                s += Bx[q] * sol[Bi[q]]
+            fdbuf[r] = -s
+            i = r // bs
+            c = r % bs
+            if c < 3:
+                power += s * v[i, c]
+            else:
+                power += s * w[i, c - 3]
+        for i in range(n):
+            for c in range(3):
+                F[i, c] += fdbuf[i * bs + c]
+            if rot:
+                for c in range(3):
+                    T[i, c] += fdbuf[i * bs + 3 + c]
+            if mobile[i]:
+                for c in range(3):
+                    F[i, c] += masses[i] * gravity[c]
+            else:
+                for c in range(3):
+                    energy[1] -= 0.5 * F[i, c] * du[i, c]
+        energy[0] += hdt * (state[0] + power)
+        state[0] = power
+        if trace.shape[0] > step:
+            t0 = 0.0
+            t1 = 0.0
+            t2 = 0.0
+            for i in range(n):
+                if not mobile[i]:
+                    t0 += F[i, 0]
+                    t1 += F[i, 1]
+                    t2 += F[i, 2]
+            trace[step, 0] = t0
+            trace[step, 1] = t1
+            trace[step, 2] = t2
+        for k in range(pi.shape[0]):
+            if closed0[k]:
+                if delta_out[k] <= 0.0:
+                    opened[k] = 1
+                elif rot and mu < math.inf:
+                    t2 = ft[k, 0] * ft[k, 0] + ft[k, 1] * ft[k, 1] + ft[k, 2] * ft[k, 2]
+                    cap = mu * fn_out[k]
+                    if t2 >= cap * cap * (1.0 - 1e-12):
+                        slipped[k] = 1
+        done += 1
+        far = False
+        for i in range(n):
+            e0 = x[i, 0] - x_build[i, 0]
+            e1 = x[i, 1] - x_build[i, 1]
+            e2 = x[i, 2] - x_build[i, 2]
+            if e0 * e0 + e1 * e1 + e2 * e2 > h2:
+                far = True
+                break
+        if far:
+            break
+    return done

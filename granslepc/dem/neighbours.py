@@ -49,7 +49,7 @@ def _axis_cells(c, nc, periodic):
 
 
 @nb.njit(cache=True)
-def _pairs_kernel(x, radii, box, periodic, skin, lo, ncell, csize, fill, pi, pj, ps):
+def _pairs_kernel(x, radii, box, periodic, skin, lo, ncell, csize, fill, fixed, pi, pj, ps):
     n = x.shape[0]
     ncx, ncy, ncz = ncell[0], ncell[1], ncell[2]
     ntot = ncx * ncy * ncz
@@ -92,7 +92,7 @@ def _pairs_kernel(x, radii, box, periodic, skin, lo, ncell, csize, fill, pi, pj,
                     cc = (ax * ncy + ay) * ncz + az
                     for q in range(count[cc], count[cc + 1]):
                         j = order[q]
-                        if j <= i:
+                        if j <= i or (fixed[i] and fixed[j]):
                             continue
                         cut = radii[i] + radii[j] + skin
                         r2 = 0.0
@@ -123,8 +123,12 @@ def _pairs_kernel(x, radii, box, periodic, skin, lo, ncell, csize, fill, pi, pj,
     return m
 
 
-def build_pairs(x, radii, box, periodic, skin):
-    """Candidate contact pairs within R_i + R_j + skin.
+def build_pairs(x, radii, box, periodic, skin, fixed=None):
+    """Candidate contact pairs within R_i + R_j + skin, except pairs of two fixed grains.
+
+    Two fixed grains never move relative to each other under a rigid wall
+    motion: their contact force is constant, cancels in the total force on
+    the walls and acts on no mobile grain, so it is not computed.
 
     Parameters
     ----------
@@ -138,6 +142,8 @@ def build_pairs(x, radii, box, periodic, skin):
         Periodic axes.
     skin : float
         Verlet skin in m.
+    fixed : ndarray of bool, shape (n,), optional
+        Fixed grains (walls); pairs of two fixed grains are left out.
 
     Returns
     -------
@@ -159,12 +165,13 @@ def build_pairs(x, radii, box, periodic, skin):
     csize = extent / ncell
     empty_i = np.empty(0, dtype=np.int64)
     empty_s = np.empty((0, 3), dtype=np.int64)
-    m = _pairs_kernel(x, radii, box, periodic, skin, lo, ncell, csize, False,
+    fixed = np.zeros(n, dtype=np.bool_) if fixed is None else np.asarray(fixed, dtype=np.bool_)
+    m = _pairs_kernel(x, radii, box, periodic, skin, lo, ncell, csize, False, fixed,
                       empty_i, empty_i, empty_s)
     pi = np.empty(m, dtype=np.int64)
     pj = np.empty(m, dtype=np.int64)
     ps = np.empty((m, 3), dtype=np.int64)
-    _pairs_kernel(x, radii, box, periodic, skin, lo, ncell, csize, True, pi, pj, ps)
+    _pairs_kernel(x, radii, box, periodic, skin, lo, ncell, csize, True, fixed, pi, pj, ps)
     order = np.argsort(pi * n + pj, kind="stable")
     return pi[order], pj[order], ps[order]
 

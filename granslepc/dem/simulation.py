@@ -193,7 +193,8 @@ class Simulation:
 
     def __init__(self, packing: Packing, *, mu: float = math.inf,
                  damping: DemDamping | None = None, dt: float | None = None, gravity=None,
-                 skin: float | None = None, dt_safety: float = 0.5):
+                 skin: float | None = None, dt_safety: float = 0.5,
+                 dashpots: str = "explicit"):
         if not isinstance(packing, Packing):
             raise InputError(f"Simulation needs a Packing, got {type(packing).__name__}")
         self.packing = packing
@@ -201,6 +202,10 @@ class Simulation:
         if damping is not None and not isinstance(damping, DemDamping):
             raise InputError(f"damping must be a DemDamping or None, got {damping!r}")
         self.damping = damping
+        if dashpots not in ("explicit", "implicit"):
+            raise InputError(f"dashpots must be 'explicit' or 'implicit', got {dashpots!r}")
+        self.dashpots = dashpots
+        self._implicit = None
         self.dt_safety = _check_number("dt_safety", dt_safety, positive=True)
         grains = packing.grains
         self._estar = grains.effective_young
@@ -260,6 +265,8 @@ class Simulation:
             if self.dt > bound:
                 log.warning("dt = %.3g s exceeds the velocity-Verlet stability bound %.3g s "
                             "for the current contacts and damping", self.dt, bound)
+        if dashpots == "implicit":
+            self._implicit = _ImplicitDashpots(self)
 
     # -- set-up ---------------------------------------------------------------
     def _check_box(self):
@@ -296,7 +303,7 @@ class Simulation:
         return 0, float(d.xi) * kn_mean, float(d.xi) * kt_mean
 
     def _rebuild(self):
-        new = build_pairs(self._x, self.radii, self.box, self.periodic, self.skin)
+        new = build_pairs(self._x, self.radii, self.box, self.periodic, self.skin, self.fixed)
         n = self.radii.shape[0]
         self._ft = transfer_history(n, (*self._pairs, self._ft), new)
         self._pairs = new
@@ -347,6 +354,8 @@ class Simulation:
         self._t0 = self.time
         self._k = 0
         self._dt = value
+        if self._implicit is not None:
+            self._implicit.factor(value)
 
     @property
     def n_grains(self) -> int:
@@ -362,24 +371,39 @@ class Simulation:
             elif isinstance(value, tuple):
                 value = tuple(v.copy() if isinstance(v, np.ndarray) else v for v in value)
             new.__dict__[key] = value
+        if self._implicit is not None:
+            new._implicit = self._implicit.clone(new)
         return new
 
     # -- dynamics -------------------------------------------------------------
     def stable_dt(self) -> float:
-        """``dt_safety`` times the velocity-Verlet stability bound (module docstring), in s."""
+        """``dt_safety`` times the velocity-Verlet stability bound (module docstring), in s.
+
+        Contacts between two fixed grains are not counted (they are not computed).
+        With implicit dashpots the damping does not limit the step, and the
+        network is frozen (no reference contacts for new ones).
+        """
         c = self.contacts()
         n = self.n_grains
         g = float(np.linalg.norm(self.gravity))
-        rstar_ref = 0.5 * self.radii
-        f_ref = 10.0 * self.masses * max(g, 9.8)
-        delta_ref = (f_ref / (4.0 / 3.0 * self._estar * np.sqrt(rstar_ref))) ** (2.0 / 3.0)
-        a_ref = np.sqrt(rstar_ref * delta_ref)
-        ksum = 6.0 * (2.0 * self._estar + 8.0 * self._gstar) * a_ref
+        frictionless = self.mu == 0.0
+        # Gershgorin: frictionless, omega^2 <= 2 max_i sum_c k_n / m_i (translations);
+        # with tangential springs and rotations 7 max_i sum_c (k_n + k_t) / m_i
+        kfac = 2.0 * self._estar if frictionless else 2.0 * self._estar + 8.0 * self._gstar
+        factor = 2.0 if frictionless else 7.0
+        if self.dashpots == "implicit":
+            ksum = np.zeros(n)
+        else:
+            rstar_ref = 0.5 * self.radii
+            f_ref = 10.0 * self.masses * max(g, 9.8)
+            delta_ref = (f_ref / (4.0 / 3.0 * self._estar * np.sqrt(rstar_ref))) ** (2.0 / 3.0)
+            a_ref = np.sqrt(rstar_ref * delta_ref)
+            ksum = 6.0 * kfac * a_ref
         csum = np.zeros(n)
         if len(c):
             rstar = self.radii[c.i] * self.radii[c.j] / (self.radii[c.i] + self.radii[c.j])
             a = np.sqrt(rstar * c.overlap)
-            kc = (2.0 * self._estar + 8.0 * self._gstar) * a
+            kc = kfac * a
             kcont = np.bincount(c.i, kc, n) + np.bincount(c.j, kc, n)
             ksum = np.maximum(ksum, kcont)
             if self._damp_mode == 1:
@@ -391,8 +415,14 @@ class Simulation:
             csum = np.maximum(csum, self._cn * ksum)
         else:
             csum = np.maximum(csum, 6.0 * (self._cn + self._ct))
-        omega = math.sqrt(7.0 * float(np.max(ksum / self.masses)))
+        mobile = self._mobile if self._mobile.any() else np.ones(n, bool)
+        omega = math.sqrt(factor * float(np.max(ksum[mobile] / self.masses[mobile])))
+        if omega == 0.0:
+            raise InputError("no contact holds any mobile grain: no time step can be derived "
+                             "from the contacts; give dt")
         gamma = 7.0 * float(np.max(csum / self.masses))
+        if self.dashpots == "implicit":
+            gamma = 0.0
         zeta = gamma / (2.0 * omega)
         # sqrt(1 + zeta^2) - zeta, without the cancellation at large zeta
         return self.dt_safety * 2.0 / omega / (math.sqrt(1.0 + zeta * zeta) + zeta)
@@ -422,10 +452,56 @@ class Simulation:
             raise InputError(f"displacement(t) must have shape (3,) or ({nf}, 3), "
                              f"got {first.shape}")
         rigid = first.shape == (3,)
+        if not rigid and self._implicit is not None:
+            raise InputError("implicit dashpots need a rigid wall motion: displacement(t) of "
+                             "shape (3,)")
         ref = self._x[self.fixed] - np.broadcast_to(first, (nf, 3))
         self._wall_ref = np.zeros((self.n_grains, 3))
         self._wall_ref[self.fixed] = ref
         self._wall_motion = (displacement, ref, rigid)
+
+    def contact_events(self) -> tuple[int, int]:
+        """Implicit dashpots only: (opened, slipped) contacts of the frozen network so far.
+
+        A contact of the starting state counts as opened when its overlap
+        vanished at some step, as slipped when its tangential force reached the
+        Coulomb cap mu F_n (finite mu). Both invalidate the frozen dashpot
+        matrix and a linear reading of the run. :meth:`reset_contact_events`
+        starts the counts again.
+        """
+        if self._implicit is None:
+            raise InputError("contact events are counted with dashpots='implicit' only")
+        return self._implicit.counts()
+
+    def reset_contact_events(self) -> None:
+        """Set the counts of :meth:`contact_events` to zero."""
+        if self._implicit is None:
+            raise InputError("contact events are counted with dashpots='implicit' only")
+        self._implicit.reset_counts()
+
+    def record_wall_force(self, steps: int) -> np.ndarray:
+        """Advance ``steps`` steps, recording the total force on the fixed grains after each.
+
+        Implicit dashpots only (the force is recorded in the compiled loop).
+
+        Returns
+        -------
+        ndarray, shape (steps, 3)
+            Force the grains exert on the fixed grains, N, at times
+            t + dt, ..., t + steps dt (dashpots included).
+        """
+        if self._implicit is None:
+            raise InputError("record_wall_force needs dashpots='implicit'")
+        if int(steps) != steps or steps < 0:
+            raise InputError(f"steps must be a non-negative integer, got {steps!r}")
+        out = np.zeros((int(steps), 3))
+        done = 0
+        while done < steps:
+            done += self._implicit.advance(min(512, int(steps) - done), out[done:])
+            if self._far():
+                self._rebuild()
+                self._implicit.rebuilt()
+        return out
 
     def step(self) -> None:
         """Advance by one time step."""
@@ -455,6 +531,19 @@ class Simulation:
             chunk = remaining
             if callback is not None:
                 chunk = min(chunk, next_callback)
+            if self._implicit is not None:
+                if callback is not None:
+                    chunk = min(chunk, next_callback)
+                done = self._implicit.advance(min(chunk, 512))
+                remaining -= done
+                next_callback -= done
+                if self._far():
+                    self._rebuild()
+                    self._implicit.rebuilt()
+                if callback is not None and next_callback == 0:
+                    callback(self)
+                    next_callback = every
+                continue
             targets, rigid = self._no_targets, False
             if self._wall_motion is not None:
                 func, ref, rigid = self._wall_motion
@@ -709,3 +798,154 @@ class Simulation:
     def __repr__(self):
         return (f"Simulation(n_grains={self.n_grains}, n_fixed={int(self.fixed.sum())}, "
                 f"mu={self.mu}, damping={self.damping}, dt={self.dt:.3g}, time={self.time:.3g})")
+
+
+_NO_TRACE = np.zeros((0, 3))
+
+
+class _ImplicitDashpots:
+    """The dashpots of a Simulation as a frozen matrix B, and the factor of M + dt/2 B_mm.
+
+    For small vibrations about a static state (the shaking experiment) the
+    contact network does not change, so the DEM's dashpot law -- on the
+    relative velocity of the contact points, v_rel = v_j - v_i + n x (l_i w_i
+    + l_j w_j), force -(c_n n n^T + c_t P) v_rel on j, torques -l n x F_t --
+    is the linear map F = -B v with B = sum_c J_c^T C_c J_c,
+    J_c = [-I, l_i N, I, l_j N], C_c = c_n n n^T + c_t P, frozen at the
+    contacts, normals, lever arms and (proportional model) stiffnesses of the
+    state the Simulation starts from. Generalized velocities per grain are
+    (v, w) with friction, v alone without (no rotations, no tangential history).
+    :func:`granslepc.dem.kernels.advance_implicit` integrates with it; the
+    contact events (openings, Coulomb slips) of the frozen contacts are counted.
+    """
+
+    def __init__(self, sim):
+        import scipy.sparse as sp
+        self.sim = sim
+        self.rot = sim.mu != 0.0
+        bs = 6 if self.rot else 3
+        self.bs = bs
+        n = sim.n_grains
+        c = sim.contacts()
+        rstar = sim.radii[c.i] * sim.radii[c.j] / (sim.radii[c.i] + sim.radii[c.j])
+        a = np.sqrt(rstar * c.overlap)
+        if sim._damp_mode == 1:
+            cn, ct = sim._cn * 2.0 * sim._estar * a, sim._ct * 8.0 * sim._gstar * a
+        else:
+            cn, ct = np.full(len(c), sim._cn), np.full(len(c), sim._ct)
+        if not self.rot:
+            ct = np.zeros(len(c))
+        normal = c.branch / np.linalg.norm(c.branch, axis=1)[:, None]
+        eye = np.eye(3)
+        nn = normal[:, :, None] * normal[:, None, :]
+        C = cn[:, None, None] * nn + ct[:, None, None] * (eye - nn)
+        J = np.zeros((len(c), 3, 2 * bs))
+        J[:, :, 0:3] = -eye
+        J[:, :, bs:bs + 3] = eye
+        if self.rot:
+            N = np.zeros((len(c), 3, 3))
+            N[:, 0, 1], N[:, 0, 2] = -normal[:, 2], normal[:, 1]
+            N[:, 1, 0], N[:, 1, 2] = normal[:, 2], -normal[:, 0]
+            N[:, 2, 0], N[:, 2, 1] = -normal[:, 1], normal[:, 0]
+            li = sim.radii[c.i] - 0.5 * c.overlap
+            lj = sim.radii[c.j] - 0.5 * c.overlap
+            J[:, :, 3:6] = li[:, None, None] * N
+            J[:, :, bs + 3:bs + 6] = lj[:, None, None] * N
+        blocks = np.einsum("cki,ckl,clj->cij", J, C, J)
+        dofs = np.concatenate([c.i[:, None] * bs + np.arange(bs), c.j[:, None] * bs
+                               + np.arange(bs)], axis=1)
+        rows = np.repeat(dofs[:, :, None], 2 * bs, axis=2).ravel()
+        cols = np.repeat(dofs[:, None, :], 2 * bs, axis=1).ravel()
+        nd = n * bs
+        B = sp.csr_matrix((blocks.ravel(), (rows, cols)), shape=(nd, nd))
+        mobile = np.flatnonzero(sim._mobile)
+        self.mdofs = (mobile[:, None] * bs + np.arange(bs)).ravel().astype(np.int64)
+        Bm = B[:, self.mdofs].tocsr()
+        Bm.sort_indices()
+        self.B = B
+        self.Bp, self.Bi, self.Bx = Bm.indptr.astype(np.int64), Bm.indices.astype(np.int64), \
+            Bm.data
+        walls = np.flatnonzero(sim.fixed)
+        self.bw = np.ascontiguousarray(np.stack(
+            [np.asarray(B[:, walls * bs + ax].sum(axis=1)).ravel() for ax in range(3)]))
+        inertia = sim.inertia[mobile]
+        per = np.concatenate([np.repeat(sim.masses[mobile][:, None], 3, 1),
+                              np.repeat(inertia[:, None], 3, 1)], axis=1)[:, :bs]
+        self.mass = per.ravel()
+        self.Bmm = B[self.mdofs][:, self.mdofs].tocsc()
+        nm = self.mdofs.size
+        self.rhs, self.ybuf, self.sol = np.zeros(nm), np.zeros(nm), np.zeros(nm)
+        self.fdbuf = np.zeros(nd)
+        self.state = np.zeros(1)
+        self.events = np.zeros(2, dtype=np.int64)
+        self.rebuilt()
+        self.factor(sim.dt)
+
+    def factor(self, dt):
+        """Factor M + dt/2 B_mm once (SuperLU, symmetric ordering; it is SPD)."""
+        import scipy.sparse as sp
+        import scipy.sparse.linalg as spla
+        A = (sp.diags(self.mass) + 0.5 * dt * self.Bmm).tocsc()
+        lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
+        L, U = lu.L.tocsc(), lu.U.tocsc()
+        self.L = (L.indptr.astype(np.int64), L.indices.astype(np.int64), L.data.real.copy())
+        self.U = (U.indptr.astype(np.int64), U.indices.astype(np.int64), U.data.real.copy(),
+                  U.diagonal().real.copy())
+        self.perm = (lu.perm_r.astype(np.int64), lu.perm_c.astype(np.int64))
+        self.factor_nnz = int(L.nnz + U.nnz)
+
+    def clone(self, sim):
+        """A copy for the copy ``sim`` of the Simulation (shared factors, own counters)."""
+        import copy
+        new = copy.copy(self)
+        new.sim = sim
+        for name in ("rhs", "ybuf", "sol", "fdbuf", "state", "events", "closed0", "opened",
+                     "slipped"):
+            setattr(new, name, getattr(self, name).copy())
+        return new
+
+    def rebuilt(self):
+        """A new pair list: bank the events counted so far, flag the contacts closed now."""
+        if hasattr(self, "opened"):
+            self.events += [int(self.opened.sum()), int(self.slipped.sum())]
+        self.closed0 = (self.sim._delta > 0).astype(np.uint8)
+        self.opened = np.zeros(self.closed0.size, np.uint8)
+        self.slipped = np.zeros(self.closed0.size, np.uint8)
+
+    def counts(self):
+        """(opened, slipped): contacts of the frozen network that opened or slipped so far."""
+        return (int(self.events[0] + self.opened.sum()), int(self.events[1] + self.slipped.sum()))
+
+    def reset_counts(self):
+        self.events[:] = 0
+        self.opened[:] = 0
+        self.slipped[:] = 0
+
+    def advance(self, nsteps, trace=None):
+        sim = self.sim
+        trace = _NO_TRACE if trace is None else trace
+        t0, dt = sim.time, sim.dt
+        if sim._wall_motion is not None:
+            func, _, _ = sim._wall_motion
+            targets = np.array([func(t0 + k * dt) for k in range(nsteps + 2)],
+                               dtype=float).reshape(nsteps + 2, 3)
+            ref = sim._wall_ref
+        else:
+            targets = np.zeros((nsteps + 2, 3))
+            ref = sim._x.copy()
+        pi, pj, ps = sim._pairs
+        Lp, Li, Lx = self.L
+        Up, Ui, Ux, Ud = self.U
+        perm_r, perm_c = self.perm
+        done = kernels.advance_implicit(
+            nsteps, dt, sim._x, sim._v, sim._w, sim._F, sim._T, sim._x_build, 0.5 * sim.skin,
+            sim._inv_m, sim._inv_I, sim._mobile, sim.masses, sim.inertia, sim.gravity, ref,
+            targets, sim.radii, pi, pj, ps, sim.box, sim._ft, sim._fn, sim._delta, sim._estar,
+            sim._gstar, sim.mu, self.rot, sim._du, sim._dth, sim._Fd, sim._Td, sim._stats,
+            sim._energy, self.mdofs, Lp, Li, Lx, Up, Ui, Ux, Ud, perm_r, perm_c, self.Bp,
+            self.Bi, self.Bx, self.bw, self.rhs, self.ybuf, self.sol, self.fdbuf, self.state,
+            self.closed0, self.opened, self.slipped, trace)
+        sim.n_steps += done
+        sim._k += done
+        return done

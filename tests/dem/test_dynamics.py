@@ -105,9 +105,13 @@ def test_contact_damping_mean_is_the_linear_models():
     sim = Simulation(packing, mu=math.inf, damping=DemDamping.contact(1e-6))
     model = LinearModel.from_packing(packing, friction="stick", comm=PETSc.COMM_SELF)
     assert model.removed_rattlers.size == 0  # same contacts on both sides
+    from granslepc.network import WALL_WALL, ContactNetwork
+    assert (ContactNetwork.from_packing(packing).kind == WALL_WALL).any()  # some to leave out
     c = sim.contacts()
+    # the DEM does not even list pairs of two wall grains (they never move relative to
+    # each other): every contact it sees involves a mobile grain
     mobile = ~(packing.fixed[c.i] & packing.fixed[c.j])
-    assert not mobile.all()  # the packing has wall-wall contacts to leave out
+    assert mobile.all()
     tol = 8 * np.finfo(float).eps * 2 * G.radius / c.overlap[mobile].min()
     np.testing.assert_allclose(sim.contact_stiffness_means, model.mean_contact_stiffness,
                                rtol=tol, atol=0)
@@ -289,7 +293,9 @@ def test_proportional_dashpots_are_xi_times_the_stiffness(mu):
 
     On the shipped N = 14 packing: F(v) - F(0) against xi (F(+h v) - F(-h v)) / (2h),
     forces and torques. They differ only by the prestress (geometric) term of the
-    stiffness, of relative size ~ delta / r, which the dashpots do not have.
+    stiffness, a force (f/r) P (u_j - u_i) on j per contact, which the dashpots do not
+    have: it is computed here and added to the dashpot side; what is left is the
+    finite-difference error O((h/delta)^2) and the roundoff of the displaced positions.
     """
     from granslepc import Packing
     packing = Packing.load(granslepc.data.packing_path("N14"))
@@ -308,15 +314,33 @@ def test_proportional_dashpots_are_xi_times_the_stiffness(mu):
     moving.displace(np.zeros((n, 3)), np.zeros((n, 3)))
     damp = np.concatenate([moving.forces(), moving.torques() / G.radius]) - base
     h = 1e-3 * sim.contacts().overlap.min() / 1e-9
-    plus, minus = sim.copy(), sim.copy()
-    plus.displace(h * v, h * w)
-    minus.displace(-h * v, -h * w)
-    stiff = (np.concatenate([plus.forces(), plus.torques() / G.radius])
-             - np.concatenate([minus.forces(), minus.torques() / G.radius])) / (2 * h)
-    rel = np.linalg.norm(damp - xi * stiff) / np.linalg.norm(damp)
-    delta_over_r = sim.contacts().overlap.max() / (2 * G.radius)
+
+    def central(step):
+        plus, minus = sim.copy(), sim.copy()
+        plus.displace(step * v, step * w)
+        minus.displace(-step * v, -step * w)
+        return (np.concatenate([plus.forces(), plus.torques() / G.radius])
+                - np.concatenate([minus.forces(), minus.torques() / G.radius])) / (2 * step)
+
+    stiff, coarse = central(h), central(2 * h)
+    # the O(h^2) error of the central difference: a third of its change when h doubles;
+    # and its roundoff: the displacement h v is added to positions |x| ~ 1e-2 m, so it is
+    # rounded to eps |x| absolute, relative eps |x| / (h |v|)
+    fd_error = np.linalg.norm(coarse - stiff) / 3 / np.linalg.norm(stiff)
+    roundoff = np.finfo(float).eps * np.abs(sim.positions).max() / (h * np.sqrt(np.mean(
+        v[~sim.fixed] ** 2)))
+    c = sim.contacts()
+    r = np.linalg.norm(c.branch, axis=1)
+    nrm = c.branch / r[:, None]
+    du = v[c.j] - v[c.i]
+    geo = (c.normal_force / r)[:, None] * (du - (du * nrm).sum(axis=1)[:, None] * nrm)
+    K_geo = np.zeros((n, 3))
+    np.add.at(K_geo, c.j, geo)
+    np.add.at(K_geo, c.i, -geo)
+    geometric = np.concatenate([K_geo, np.zeros((n, 3))])
+    rel = np.linalg.norm(damp - xi * (stiff - geometric)) / np.linalg.norm(damp)
     assert np.linalg.norm(damp) > 0
-    assert rel < 5 * delta_over_r + 1e-7
+    assert rel < 2 * fd_error + roundoff
 
 
 @pytest.mark.parametrize("ratio", [0.8, 1.0, 1.5])
