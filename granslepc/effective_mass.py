@@ -70,6 +70,12 @@ SPLIT_MAX = 60000
 #: (the convention of ModeSet.full()).
 AXIS_TOL = 1e-8
 
+#: |omega| <= ZERO_TOL sqrt(||K|| / ||M||) is a zero mode (as for the mode solvers).
+ZERO_TOL = 1e-6
+
+#: A zero mode whose relative coupling to the cup exceeds this is refused.
+ZERO_COUPLING = 1e-6
+
 #: Backward error above which a pair is taken not to belong to the model.
 FOREIGN_ETA = 1e-6
 
@@ -594,14 +600,31 @@ def _residues(model, modes, mpi):
                          f"{w[worst] * fu:.6g} rad/s). Solve the modes of this model "
                          "(same packing, friction, damping model and xi)")
     defective = ~(np.abs(d) > 1e3 * np.finfo(float).eps * scale)
-    if defective.any():
-        k = int(np.flatnonzero(defective)[0])
+    # zero modes (floppy motions of a frictionless or unbraced packing): in the kernels of
+    # K and B they form Jordan blocks at omega = 0, computed as pairs |omega| ~ sqrt(eps)
+    # (ZERO_TOL of the mode solvers); x^T f_w = x^T (K - i w B) 1_z = 0, so they do not
+    # couple to the cup and are left out. One that couples cannot be expanded.
+    zero = np.abs(w) <= ZERO_TOL * math.sqrt(norms[0] / max(norms[2], np.finfo(float).tiny))
+    xn = np.sqrt(np.concatenate(mpi.allgather(np.linalg.norm(Xc, axis=0) ** 2)))
+    coupling = (np.abs(kw @ X) + np.abs(bw @ X)) / (xn * (np.abs(kw).sum() + np.abs(bw).sum()))
+    if (zero & ~(coupling <= ZERO_COUPLING)).any():
+        k = int(np.flatnonzero(zero & ~(coupling <= ZERO_COUPLING))[0])
+        raise InputError(f"a zero mode (omega = {w[k] * fu:.3g} rad/s) couples to the cup "
+                         f"(relative coupling {coupling[k]:.2e}): the packing is not held by "
+                         "the walls; the modal expansion does not exist, use method='direct'")
+    drop = zero
+    if (defective & ~drop).any():
+        k = int(np.flatnonzero(defective & ~drop)[0])
         raise InputError(f"the mode at omega = {w[k] * fu:.6g} rad/s is defective (x^T P' x "
-                         "= 0: a critically damped mode at an exceptional point, or a "
-                         "zero mode with B x = 0); the modal expansion with simple poles does "
-                         "not exist there: use method='direct'")
-    r = a * b / d
-    c = -1j * a * q / d
+                         "= 0: a critically damped mode at an exceptional point); the modal "
+                         "expansion with simple poles does not exist there: use "
+                         "method='direct'")
+    keep = ~drop
+    # each zero mode of the kernels is a double eigenvalue (a Jordan block): it accounts
+    # for two of the 2n eigenvalues, however many copies of its vector were returned
+    zero_dim = int(np.linalg.matrix_rank(X[:, drop])) if drop.any() else 0
+    w, a, b, d, q = w[keep], a[keep], b[keep], d[keep], q[keep]
+    r, c = _multiple_eigenvalues(w, X[:, keep], a, b, q, d, M, B, mw, kw, bw)
     poles = w
     if modes.is_half:
         # mirror images -conj(w), vector conj(x): residue -conj(r), constant term conj(c)
@@ -609,7 +632,59 @@ def _residues(model, modes, mpi):
         poles = np.concatenate([w, -np.conj(w[off])])
         r = np.concatenate([r, -np.conj(r[off])])
         c = np.concatenate([c, np.conj(c[off])])
-    return poles, r, c, float(eta.max(initial=0.0))
+    return poles, r, c, float(eta.max(initial=0.0)), zero_dim
+
+
+#: Eigenvalues within CLUSTER_TOL |omega| of each other form one multiple eigenvalue.
+CLUSTER_TOL = 1e-10
+
+
+def _multiple_eigenvalues(w, X, a, b, q, d, M, B, mw, kw, bw):
+    """Residues r and constant terms c of every pole, multiple eigenvalues included.
+
+    Eigenvectors of distinct eigenvalues are orthogonal in the mixed form
+    x_j^T ((w_j + w_k) M + i B) x_k = 0, so a simple pole has r = a b / d,
+    c = -i a q / d (d = x^T P' x). The vectors V of one multiple eigenvalue (a
+    symmetry: identical columns, a tiled packing) need not be orthogonal: its
+    part of H^{-1} is V G^{-1} V^T / (w - omega) with G = V^T P'(w) V, so the
+    cluster's whole residue (m^T V) G^{-1} V^T f_w(w) goes on its first pole
+    and the others get 0 (each still counts as one eigenvalue).
+    """
+    r = a * b / d
+    c = -1j * a * q / d
+    if w.size < 2:
+        return r, c
+    order = np.argsort(w.real, kind="stable")
+    ws = w[order]
+    gap = np.abs(np.diff(ws)) > CLUSTER_TOL * np.maximum(np.abs(ws[1:]), np.abs(ws[:-1]))
+    starts = np.concatenate([[0], np.flatnonzero(gap) + 1, [w.size]])
+    for s0, s1 in zip(starts[:-1], starts[1:], strict=True):
+        if s1 - s0 < 2:
+            continue
+        idx = order[s0:s1]
+        for sub in _split_by(w[idx], CLUSTER_TOL):  # the imaginary parts must agree too
+            cl = idx[sub]
+            if cl.size < 2:
+                continue
+            wc = w[cl].mean()
+            V = X[:, cl]
+            G = V.T @ (2.0 * wc * (M @ V) + 1j * (B @ V))
+            av = mw @ V
+            fv = -(kw @ V - 1j * wc * (bw @ V))
+            r[cl] = 0.0
+            c[cl] = 0.0
+            r[cl[0]] = av @ np.linalg.solve(G, fv)
+            c[cl[0]] = -1j * (av @ np.linalg.solve(G, bw @ V))
+    return r, c
+
+
+def _split_by(values, tol):
+    """Index groups of ``values`` (complex) closer than tol |value| to a neighbour."""
+    order = np.argsort(values.imag, kind="stable")
+    v = values[order]
+    gap = np.abs(np.diff(v)) > tol * np.maximum(np.abs(v[1:]), np.abs(v[:-1]))
+    starts = np.concatenate([[0], np.flatnonzero(gap) + 1, [v.size]])
+    return [order[s0:s1] for s0, s1 in zip(starts[:-1], starts[1:], strict=True)]
 
 
 def effective_mass(model, omega, *, method="direct", modes=None, comm=None, groups=None,
@@ -701,10 +776,11 @@ def effective_mass(model, omega, *, method="direct", modes=None, comm=None, grou
 
     if modes is None:
         raise InputError("method='modal' needs modes= (a ModeSet of this model with vectors)")
-    poles, r, c, eta = _residues(model, modes, mpi)
+    poles, r, c, eta, dropped = _residues(model, modes, mpi)
     fu = float(model.frequency_unit)
-    complete = poles.size == 2 * model.n_dof
-    info = {"modes": int(poles.size), "complete": bool(complete), "max_backward_error": eta}
+    complete = poles.size + 2 * dropped == 2 * model.n_dof
+    info = {"modes": int(poles.size), "complete": bool(complete), "max_backward_error": eta,
+            "uncoupled_zero_modes": dropped}
     if complete:
         constant = complex(c.sum())
         truncation = None
@@ -712,8 +788,13 @@ def effective_mass(model, omega, *, method="direct", modes=None, comm=None, grou
         if not (isinstance(check, (int, np.integer)) and not isinstance(check, bool)
                 and check >= 1):
             raise InputError(f"check must be an integer >= 1, got {check!r}")
-        static, _ = _sweep(model, np.zeros(1), groups, options_prefix, solver_parameters,
-                           None)
+        try:
+            static, _ = _sweep(model, np.zeros(1), groups, options_prefix, solver_parameters,
+                               None)
+        except InputError as exc:
+            raise InputError(f"the ModeSet holds {poles.size + 2 * dropped} of the "
+                             f"{2 * model.n_dof} eigenvalues, and the static correction of "
+                             f"an incomplete set needs K, which is singular: {exc}") from None
         constant = complex(static[0] - (r / poles).sum())
         probe = np.unique(np.quantile(w, np.linspace(0.0, 1.0, int(check))))
         direct, _ = _sweep(model, probe * tu, groups, options_prefix, solver_parameters, None)

@@ -33,6 +33,7 @@ from .packing import Packing
 DEFAULT_GRAINS = Grains()
 
 __all__ = ["Case", "DEFAULT_GRAINS", "hertz_overlap", "tangent_stiffness", "chain_frequencies",
+           "chain_effective_mass",
            "grain_on_wall", "column_lattice", "synthetic_packing", "rattler_packing",
            "pair_through_two_images"]
 
@@ -70,6 +71,31 @@ def chain_frequencies(n, k, m):
     """
     j = np.arange(1, n + 1)
     return 2.0 * np.sqrt(k / m) * np.sin((2 * j - 1) * np.pi / (2 * (2 * n + 1)))
+
+
+def chain_effective_mass(n, k, m, omega, xi=0.0, c=None):
+    """Effective mass (kg) of the chain of :func:`chain_frequencies` on a shaken wall.
+
+    n masses m joined by springs k with dashpots c (default xi k: B = xi K,
+    proportional), the lowest spring on the wall moving W e^{-i omega t}, top
+    free. ``k`` and ``c`` may be arrays (n,), spring by spring from the wall up.
+    With k_c = k - i omega c and D the dynamic stiffness F = D W of the stack
+    above a spring's lower end, D_top = 0 and, going down one mass,
+    D <- k_c (D - m omega^2) / (k_c + D - m omega^2); M~ = -D / omega^2
+    (= n m at omega = 0). n = 1 is the grain on the wall (PHYSICS.md 7.1):
+    M~ = m k_c / (k_c - m omega^2).
+    """
+    w = np.atleast_1d(np.asarray(omega, dtype=float))
+    k = np.broadcast_to(np.asarray(k, dtype=float), (int(n),))
+    c = xi * k if c is None else np.broadcast_to(np.asarray(c, dtype=float), (int(n),))
+    inertia = m * w * w
+    D = np.zeros(w.shape, complex)
+    for i in range(int(n) - 1, -1, -1):
+        kc = k[i] - 1j * w * c[i]
+        D = kc * (D - inertia) / (kc + D - inertia)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(w == 0, n * m, -D / np.where(w == 0, 1.0, w * w))
+    return out if np.ndim(omega) else complex(out[0])
 
 
 def grain_on_wall(grains=DEFAULT_GRAINS, gravity=9.8) -> Case:

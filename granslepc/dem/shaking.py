@@ -19,10 +19,11 @@ Two drives:
   integer number of steps), until two consecutive windows agree to
   ``steady_tol``;
 - broadband (``band=(a, b)``): one run with an exponential chirp from a/1.6 to
-  1.6 b under a Tukey taper (its tapers outside the band), then free decay until the slowest transient in the band has
-  decayed; F^(omega) / a^(omega) from the FFT of the force (tail-tapered over
-  its last 10 %) and of the prescribed wall displacement (zero-padded to a
-  power of two), at the FFT bins in the band.
+  1.6 b under a Tukey taper (its tapers outside the band), then free decay
+  until the slowest transient in the band has decayed; F^(omega) / a^(omega)
+  from the FFT of the force (tail-tapered over its last 10 %) and of the
+  prescribed wall displacement (zero-padded to a power of two), at the FFT
+  bins in the band.
 
 Amplitude: the static overlaps under gravity are ~1 nm with these moduli, so
 the paper's 1 um would open every contact. The default is ``1e-3`` of the
