@@ -10,18 +10,33 @@ finite differences of exactly the forces the DEM integrates.
 
 Time step (PHYSICS.md section 8)
 --------------------------------
-Velocity Verlet with dashpots is stable for dt < (2/omega_max)(sqrt(1+zeta^2) - zeta).
-omega_max^2 is bounded (Gershgorin) by 7 max_i sum_c (k_n,c + k_t,c) / m_i over
-the contacts of grain i (translations and rotations, I = 2/5 m R^2), with the
-tangent stiffnesses k_n = 2 E* a, k_t = 8 G* a; the damping rate likewise by
+Velocity Verlet with explicit dashpots is stable for
+dt < (2/omega_max)(sqrt(1+zeta^2) - zeta). omega_max^2 is bounded
+(Gershgorin) by 7 max_i sum_c (k_n,c + k_t,c) / m_i over the contacts of
+mobile grain i (translations and rotations, I = 2/5 m R^2), and without
+friction (translations only) by 2 max_i sum_c k_n,c / m_i, with the tangent
+stiffnesses k_n = 2 E* a, k_t = 8 G* a; the damping rate likewise by
 gamma = 7 max_i sum_c (c_n,c + c_t,c) / m_i, zeta = gamma / (2 omega_max).
-The automatic step is ``dt_safety`` (default 0.5) times this bound, evaluated
-for the current contacts and, so that new contacts stay resolved, for a
-reference of six contacts at the Hertz overlap carrying ten grain weights. The
-dashpots are explicit: at large xi the step shrinks like 1/(xi omega_max^2)
-(at the paper's xi = 0.8 ms, ~0.2 ns for its grains); there is no implicit
-treatment (use the frequency-domain linear model there). The bound is checked
-again at every neighbour-list rebuild (a warning if the contacts outgrew dt).
+Pairs of two fixed grains are not computed at all (they never move relative
+to each other, their forces cancel in the total force on the walls), so they
+neither cost time nor set the step. The automatic step is ``dt_safety``
+(default 0.5) times this bound, evaluated for the current contacts and, so
+that new contacts stay resolved, for a reference of six contacts at the Hertz
+overlap carrying ten grain weights. The bound is checked again at every
+neighbour-list rebuild (a warning if the contacts outgrew dt).
+
+Explicit dashpots (``dashpots="explicit"``, the default) make the step shrink
+like 1/(xi omega_max^2) at large xi (at the paper's xi = 0.8 ms, ~0.2 ns for
+its grains). ``dashpots="implicit"`` is for small vibrations about a static
+state (the shaking experiment): the dashpot law is frozen into a matrix B at
+the starting contacts and treated implicitly, (M + dt/2 B) factored once --
+central differences with averaged-velocity damping (Newmark beta = 0,
+gamma = 1/2), second order, stable for omega_max dt < 2 at any xi -- so the
+step is the undamped one (current contacts only: the network is frozen) at
+every xi. Contacts of the frozen network that open or slip are counted
+(:meth:`Simulation.contact_events`); the walls must move rigidly. Without
+friction (mu = 0) the implicit path carries no tangential history and no
+rotations.
 
 Energies
 --------
@@ -459,6 +474,17 @@ class Simulation:
         self._wall_ref = np.zeros((self.n_grains, 3))
         self._wall_ref[self.fixed] = ref
         self._wall_motion = (displacement, ref, rigid)
+
+    def dashpot_matrix(self):
+        """Implicit dashpots only: the frozen dashpot matrix B (scipy CSR, SI).
+
+        Generalized velocities per grain (v in m/s, and w in rad/s with
+        friction), grain by grain, walls included: the dashpot forces and
+        torques are -B [v; w]. See :class:`_ImplicitDashpots`.
+        """
+        if self._implicit is None:
+            raise InputError("the dashpot matrix is frozen with dashpots='implicit' only")
+        return self._implicit.B.copy()
 
     def contact_events(self) -> tuple[int, int]:
         """Implicit dashpots only: (opened, slipped) contacts of the frozen network so far.
