@@ -24,4 +24,5 @@ lint: setup
 	$(VENV)/bin/ruff check granslepc tests drivers benchmarks
 
 bench: setup
+	@bash scripts/setup_bench.sh
 	for b in benchmarks/bench_*.py; do $(VENV)/bin/python $$b || exit 1; done

@@ -47,7 +47,8 @@ __all__ = ["contact_forces", "normal_forces", "advance", "advance_implicit", "fi
 ELASTIC, POWER, SLIP, NCONTACT = 0, 1, 2, 3
 
 
-@nb.njit(cache=True, fastmath=False)
+@nb.njit(cache=True, error_model="numpy",
+         fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})  # no nnan/ninf: mu may be inf
 def contact_forces(x, du, dth, v, w, radii, pi, pj, ps, box, ft, fn_out, delta_out,
                    estar, gstar, mu, damp_mode, cn0, ct0, F, T, Fd, Td, stats):
     """Forces and torques of all pairs after the increments (du, dth); updates ``ft``.
@@ -135,8 +136,14 @@ def contact_forces(x, du, dth, v, w, radii, pi, pj, ps, box, ft, fn_out, delta_o
             phi = 0.5 * ((dth[i, 0] + dth[j, 0]) * n0 + (dth[i, 1] + dth[j, 1]) * n1
                          + (dth[i, 2] + dth[j, 2]) * n2)
             if phi != 0.0:
-                cp = math.cos(phi)
-                sp = math.sin(phi)
+                if abs(phi) < 1e-3:
+                    # Taylor series, exact to double precision here (next terms < 1e-19)
+                    p2 = phi * phi
+                    cp = 1.0 - 0.5 * p2 * (1.0 - p2 / 12.0)
+                    sp = phi * (1.0 - p2 / 6.0 * (1.0 - 0.05 * p2))
+                else:
+                    cp = math.cos(phi)
+                    sp = math.sin(phi)
                 q0 = n1 * t2 - n2 * t1
                 q1 = n2 * t0 - n0 * t2
                 q2 = n0 * t1 - n1 * t0
@@ -256,7 +263,7 @@ def contact_forces(x, du, dth, v, w, radii, pi, pj, ps, box, ft, fn_out, delta_o
     stats[NCONTACT] = ncont
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def advance(nsteps, dt, x, v, w, F, T, x_build, half_skin, inv_m, inv_I, mobile, masses,
             gravity, wall_du, wall_v, wall_ref, wall_targets, rigid, radii, pi, pj, ps, box, ft,
             fn_out, delta_out, estar, gstar, mu, damp_mode, cn0, ct0, du, dth, vp, wp, Fd, Td,
