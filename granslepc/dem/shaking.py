@@ -258,7 +258,7 @@ def _broadband(exp, a, b, W, chirp_periods, points):
 
 def shake(packing, *, damping, omega=None, band=None, amplitude=None, friction="slip", mu=None,
           check_linearity=True, steps_per_period=64, dt=None, dt_safety=0.5, decay=10.0,
-          periods=8, steady_tol=1e-4, max_windows=8, chirp_periods=20, points=256,
+          periods=8, steady_tol=1e-4, max_windows=8, chirp_periods=4, points=256,
           on_contact_events="raise", progress=None, comm=None):
     """The effective mass of a packing measured by shaking its cup in the DEM.
 
