@@ -352,3 +352,11 @@ def test_frequencies_split_across_ranks_agree(n14, comm):
     gathered = comm.allgather(split.to_arrays()["mass"])
     for other in gathered:
         np.testing.assert_array_equal(other, split.mass)
+
+
+def test_module_and_function_share_the_name(n14):
+    """granslepc.effective_mass is callable whichever way the module was imported first."""
+    import importlib
+    module = importlib.import_module("granslepc.effective_mass")
+    m = LinearModel.from_packing(n14, friction="slip")
+    assert granslepc.effective_mass(m, [0.0]).mass[0] == module.effective_mass(m, [0.0]).mass[0]

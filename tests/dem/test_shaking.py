@@ -202,3 +202,18 @@ def test_shake_bad_input(n14):
     pos[~n14.fixed, 2] += 0.5 * n14.radii[0]  # lift the grains off the cup
     with pytest.raises(InputError, match="walls"):
         shake(n14.replace(positions=pos), damping=d, omega=[1e4])
+
+
+@pytest.mark.mpi
+def test_sweep_split_across_ranks(comm):
+    """Each rank shakes its share of the frequencies; every rank returns the whole sweep."""
+    case = grain_on_wall()
+    w0 = case.expected["omega"]
+    omega = np.array([0.5, 0.9, 1.3, 2.0]) * w0
+    kw = dict(damping=Damping("proportional", 0.6 / w0), omega=omega, friction="stick",
+              check_linearity=False)
+    split = shake(case.packing, comm=comm, **kw)
+    alone = shake(case.packing, **kw)
+    np.testing.assert_array_equal(split.mass, alone.mass)  # the same runs, bit for bit
+    for other in comm.allgather(split.mass):
+        np.testing.assert_array_equal(other, split.mass)
