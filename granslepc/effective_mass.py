@@ -548,7 +548,13 @@ def _sweep(model, w, groups, prefix, parameters, progress):
 # -- modal expansion --------------------------------------------------------------
 
 def _dense_columns(A, X):
-    return np.asarray(A @ X)
+    """A X for a real sparse A and a complex dense X (diagonal A: a scaling)."""
+    if A.nnz == A.shape[0] and (A.indices == np.repeat(np.arange(A.shape[0]),
+                                                        np.diff(A.indptr))).all():
+        return A.diagonal()[:, None] * X
+    Ar = A.tocsr()
+    return np.asarray(Ar @ np.ascontiguousarray(X.real)) \
+        + 1j * np.asarray(Ar @ np.ascontiguousarray(X.imag))
 
 
 def _residues(model, modes, mpi):
@@ -577,7 +583,12 @@ def _residues(model, modes, mpi):
     kw, bw, mw = (np.concatenate(mpi.allgather(v)) for v in (kw, bw, mw))
     cols = np.array_split(np.arange(w.size), mpi.size)[mpi.rank]
     Xc, wc = X[:, cols], w[cols]
-    KX, BX, MX = (_dense_columns(A, Xc) for A in (K, B, M))
+    KX = _dense_columns(K, Xc)
+    if getattr(model.damping, "model", None) == "proportional":
+        BX = model.xi_reduced * KX  # B = xi K exactly (the model scales K)
+    else:
+        BX = _dense_columns(B, Xc)
+    MX = _dense_columns(M, Xc)
     norms = [_inf_norm(A) for A in (K, B, M)]
     R = (wc**2)[None, :] * MX + (1j * wc)[None, :] * BX - KX
     xnorm = np.linalg.norm(Xc, axis=0)

@@ -21,7 +21,10 @@ Two drives:
 - broadband (``band=(a, b)``): one run with an exponential chirp from a/1.6 to
   1.6 b under a Tukey taper (its tapers outside the band), then free decay
   until the slowest transient in the band has decayed; F^(omega) / a^(omega)
-  from the FFT of the force (tail-tapered over its last 10 %) and of the
+  from the FFT of the force minus that of the packing left alone (the static
+  weight and the relaxation of the file's residual imbalance, which would
+  swamp the signal at the lowest frequencies), tail-tapered over its last 10
+  %, and of the
   prescribed wall displacement (zero-padded to a power of two), at the FFT
   bins in the band.
 
@@ -144,6 +147,7 @@ class _Experiment:
         self.dt = dt
         self.base = base
         self.static = base.wall_force().copy()
+        self._unshaken = {}
         self.n_contacts = len(c)
         self.info = {"dt_stable": self.dt_stable, "min_overlap": self.min_overlap,
                      "contacts": self.n_contacts,
@@ -158,6 +162,21 @@ class _Experiment:
         """A time step <= the stable one with at least steps_per_period per period."""
         limit = 2.0 * math.pi / omega_max / self.steps_per_period
         return min(self.dt_stable if self.dt is None else self.dt, limit)
+
+    def unshaken(self, dt, steps):
+        """Force on the walls, z, of the packing left alone for ``steps`` steps of ``dt``.
+
+        The static weight, and the slow relaxation of the residual force
+        imbalance of the packing file (max |F| / mg ~ 1e-7: with W ~ 1e-14 m
+        that is more than the inertial signal at the lowest frequencies). The
+        broadband record is taken minus this one; the cross terms are of order
+        (imbalance displacement) x W / delta^2, negligible. Cached per (dt, steps).
+        """
+        key = (dt, steps)
+        if key not in self._unshaken:
+            sim = self.fresh(dt, lambda t: 0.0)
+            self._unshaken[key] = sim.record_wall_force(steps)[:, 2]
+        return self._unshaken[key]
 
     def fresh(self, dt, drive):
         sim = self.base.copy()
@@ -230,7 +249,7 @@ def _broadband(exp, a, b, W, chirp_periods, points):
         return W * s * math.sin(phase)
 
     sim = exp.fresh(dt, drive)
-    f = sim.record_wall_force(steps)[:, 2] - exp.static[2]
+    f = sim.record_wall_force(steps)[:, 2] - exp.unshaken(dt, steps)
     t = dt * np.arange(1, steps + 1)
     w = np.array([drive(x) for x in t])
     tail = max(1, steps // 10)
