@@ -558,10 +558,12 @@ def _dense_columns(A, X):
 
 
 def _residues(model, modes, mpi):
-    """Poles, residues and the constant (reduced units) of the full expansion of a ModeSet.
+    """Poles, residues and constant terms (reduced units) of a ModeSet's expansion.
 
-    Returns (poles, residues, constant_terms, eta) for every mode and mirror
-    image; columns are split across ranks, results gathered.
+    Returns (poles, residues, constant_terms, max backward error, zero_dim): every
+    mode and mirror image, less the zero modes that do not couple to the cup
+    (zero_dim: the dimension of their space; each is a double eigenvalue).
+    Columns are split across ranks, results gathered. Collective.
     """
     if getattr(modes, "vectors", None) is None and not hasattr(modes, "gather_vectors"):
         raise InputError(f"modes must be a ModeSet, got {type(modes).__name__}")

@@ -174,14 +174,21 @@ class _Experiment:
         """
         key = (dt, steps)
         if key not in self._unshaken:
-            sim = self.fresh(dt, lambda t: 0.0)
+            sim = self.fresh(dt, np.zeros_like)
             self._unshaken[key] = sim.record_wall_force(steps)[:, 2]
         return self._unshaken[key]
 
     def fresh(self, dt, drive):
+        """A copy of the static state at step dt, the cup moving by ``drive(t)`` (vectorized)."""
         sim = self.base.copy()
         sim.dt = dt
-        sim.move_fixed(lambda t: np.array([0.0, 0.0, drive(t)]))
+
+        def motion(t):
+            out = np.zeros((t.shape[0], 3))
+            out[:, 2] = drive(t)
+            return out
+
+        sim.move_fixed(motion, vectorized=True)
         sim.reset_contact_events()
         return sim
 
@@ -195,8 +202,8 @@ def _sinusoid(exp, omega, W, periods, steady_tol, max_windows):
     ramp = 0.5 * settle * period
 
     def drive(t):
-        s = math.sin(0.5 * math.pi * t / ramp) ** 2 if t < ramp else 1.0
-        return W * s * math.sin(omega * t)
+        s = np.where(t < ramp, np.sin(0.5 * np.pi * np.minimum(t, ramp) / ramp) ** 2, 1.0)
+        return W * s * np.sin(omega * t)
 
     sim = exp.fresh(dt, drive)
     sim.run(steps=settle * spp)
@@ -238,20 +245,17 @@ def _broadband(exp, a, b, W, chirp_periods, points):
     growth = math.log(hi / lo) / t_chirp
 
     def drive(t):
-        if t <= 0.0 or t >= t_chirp:
-            return 0.0
-        phase = lo / growth * math.expm1(growth * t)
-        s = 1.0
-        if t < taper:
-            s = math.sin(0.5 * math.pi * t / taper) ** 2
-        elif t > t_chirp - taper:
-            s = math.sin(0.5 * math.pi * (t_chirp - t) / taper) ** 2
-        return W * s * math.sin(phase)
+        on = (t > 0.0) & (t < t_chirp)
+        tc = np.clip(t, 0.0, t_chirp)
+        phase = lo / growth * np.expm1(growth * tc)
+        s = np.minimum(1.0, np.sin(0.5 * np.pi * np.minimum(tc, t_chirp - tc) / taper) ** 2)
+        s = np.where(np.minimum(tc, t_chirp - tc) < taper, s, 1.0)
+        return np.where(on, W * s * np.sin(phase), 0.0)
 
     sim = exp.fresh(dt, drive)
     f = sim.record_wall_force(steps)[:, 2] - exp.unshaken(dt, steps)
     t = dt * np.arange(1, steps + 1)
-    w = np.array([drive(x) for x in t])
+    w = drive(t)
     tail = max(1, steps // 10)
     window = np.ones(steps)
     window[-tail:] = np.cos(0.5 * np.pi * np.arange(1, tail + 1) / tail) ** 2

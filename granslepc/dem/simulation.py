@@ -442,7 +442,7 @@ class Simulation:
         # sqrt(1 + zeta^2) - zeta, without the cancellation at large zeta
         return self.dt_safety * 2.0 / omega / (math.sqrt(1.0 + zeta * zeta) + zeta)
 
-    def move_fixed(self, displacement) -> None:
+    def move_fixed(self, displacement, *, vectorized: bool = False) -> None:
         """Prescribe the motion of the fixed grains.
 
         Parameters
@@ -455,12 +455,26 @@ class Simulation:
             over two steps. A rigid motion (shape (3,)) is integrated in blocks
             of steps in the compiled loop; per-grain motions step by step.
             None stops them.
+        vectorized : bool
+            Rigid motions only: ``displacement(t)`` takes an array of times (k,)
+            and returns (k, 3), one call per block of steps.
         """
         if displacement is None:
             self._wall_motion = None
             return
         if not callable(displacement):
             raise InputError("move_fixed needs a callable displacement(t) or None")
+        if vectorized:
+            block = np.asarray(displacement(np.array([self.time])), dtype=float)
+            if block.shape != (1, 3):
+                raise InputError(f"a vectorized displacement(t) must return (len(t), 3), got "
+                                 f"{block.shape} for one time")
+            func = displacement
+
+            def displacement(t, _func=func):
+                return np.asarray(_func(np.array([t])), dtype=float)[0]
+
+            displacement.block = func
         first = np.asarray(displacement(self.time), dtype=float)
         nf = int(self.fixed.sum())
         if first.shape not in ((3,), (nf, 3)):
@@ -577,8 +591,7 @@ class Simulation:
                 if rigid:
                     # all walls together: the displacements of a block of steps at once
                     chunk = min(chunk, 512)
-                    targets = np.array([func(t0 + k * dt) for k in range(chunk + 2)],
-                                       dtype=float).reshape(chunk + 2, 3)
+                    targets = _targets(func, t0, dt, chunk + 2)
                 else:
                     chunk = 1
                     d = [np.asarray(func(t0 + k * dt), dtype=float) for k in range(3)]
@@ -829,6 +842,14 @@ class Simulation:
 _NO_TRACE = np.zeros((0, 3))
 
 
+def _targets(func, t0, dt, count):
+    """Rigid wall displacements at t0, t0 + dt, ... (count of them), shape (count, 3)."""
+    block = getattr(func, "block", None)
+    if block is not None:
+        return np.asarray(block(t0 + dt * np.arange(count)), dtype=float).reshape(count, 3)
+    return np.array([func(t0 + k * dt) for k in range(count)], dtype=float).reshape(count, 3)
+
+
 class _ImplicitDashpots:
     """The dashpots of a Simulation as a frozen matrix B, and the factor of M + dt/2 B_mm.
 
@@ -954,8 +975,7 @@ class _ImplicitDashpots:
         t0, dt = sim.time, sim.dt
         if sim._wall_motion is not None:
             func, _, _ = sim._wall_motion
-            targets = np.array([func(t0 + k * dt) for k in range(nsteps + 2)],
-                               dtype=float).reshape(nsteps + 2, 3)
+            targets = _targets(func, t0, dt, nsteps + 2)
             ref = sim._wall_ref
         else:
             targets = np.zeros((nsteps + 2, 3))
