@@ -58,8 +58,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 def _load(n):
-    from granslepc import Packing
-    return Packing.load(ROOT / "data" / f"packing_N{n}.h5")
+    import granslepc.data
+    return granslepc.data.packing(f"N{n}")
 
 
 def _rel(a, b):

@@ -11,19 +11,18 @@ grids kappa(H) <= 1e4, hence 1e-10. The modal sum carries the eigenpairs'
 errors, kappa eta with eta <= 1e-12 (solve_modes at tol 1e-10), hence 1e-8.
 """
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 import scipy.linalg as sla
 
 import granslepc
+import granslepc.data
 from granslepc import EffectiveMass, InputError, effective_mass
 from granslepc.model import Damping, LinearModel
 from granslepc.modes import solve_modes
 from granslepc.testing import chain_effective_mass, column_lattice, grain_on_wall
 
-DATA = Path(__file__).resolve().parent.parent / "data"
+DATA = granslepc.data.DIRECTORY
 
 
 @pytest.fixture(scope="module")

@@ -8,17 +8,17 @@ broadband run with the sinusoidal runs within 2 %).
 """
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+import granslepc.data
 from granslepc import EffectiveMass, InputError, Packing, effective_mass, shake
 from granslepc.dem import DemDamping, Simulation
 from granslepc.model import Damping, LinearModel
 from granslepc.testing import chain_effective_mass, grain_on_wall
 
-DATA = Path(__file__).resolve().parents[2] / "data"
+DATA = granslepc.data.DIRECTORY
 
 
 @pytest.fixture(scope="module")
