@@ -263,6 +263,18 @@ def contact_forces(x, du, dth, v, w, radii, pi, pj, ps, box, ft, fn_out, delta_o
     stats[NCONTACT] = ncont
 
 
+@nb.njit(cache=True)
+def _left_skin(x, x_build, h2):
+    """True when some grain moved more than sqrt(h2) since the last neighbour-list build."""
+    for i in range(x.shape[0]):
+        e0 = x[i, 0] - x_build[i, 0]
+        e1 = x[i, 1] - x_build[i, 1]
+        e2 = x[i, 2] - x_build[i, 2]
+        if e0 * e0 + e1 * e1 + e2 * e2 > h2:
+            return True
+    return False
+
+
 @nb.njit(cache=True, error_model="numpy")
 def advance(nsteps, dt, x, v, w, F, T, x_build, half_skin, inv_m, inv_I, mobile, masses,
             gravity, wall_du, wall_v, wall_ref, wall_targets, rigid, radii, pi, pj, ps, box, ft,
@@ -348,15 +360,7 @@ def advance(nsteps, dt, x, v, w, F, T, x_build, half_skin, inv_m, inv_I, mobile,
                     for a in range(3):
                         energy[0] -= dt * Fd[i, a] * v[i, a]
         done += 1
-        far = False
-        for i in range(n):
-            e0 = x[i, 0] - x_build[i, 0]
-            e1 = x[i, 1] - x_build[i, 1]
-            e2 = x[i, 2] - x_build[i, 2]
-            if e0 * e0 + e1 * e1 + e2 * e2 > h2:
-                far = True
-                break
-        if far:
+        if _left_skin(x, x_build, h2):
             break
     return done
 
@@ -687,14 +691,6 @@ def advance_implicit(nsteps, dt, x, v, w, F, T, x_build, half_skin, inv_m, inv_I
                     if t2 >= cap * cap * (1.0 - 1e-12):
                         slipped[k] = 1
         done += 1
-        far = False
-        for i in range(n):
-            e0 = x[i, 0] - x_build[i, 0]
-            e1 = x[i, 1] - x_build[i, 1]
-            e2 = x[i, 2] - x_build[i, 2]
-            if e0 * e0 + e1 * e1 + e2 * e2 > h2:
-                far = True
-                break
-        if far:
+        if _left_skin(x, x_build, h2):
             break
     return done
