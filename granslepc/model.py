@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._mpi import on_every_rank, on_root, petsc_comm
 from ._petsc import PETSc
 from .assembly import (
     assemble_rows,
@@ -52,7 +53,6 @@ from .assembly import (
     used_contacts,
 )
 from .errors import InputError
-from .io.packing_file import on_root
 from .network import MOBILE_MOBILE, MOBILE_WALL, ContactNetwork, normalize_friction
 
 __all__ = ["Damping", "LinearModel", "DAMPING_MODELS"]
@@ -93,34 +93,6 @@ class Damping:
         if not math.isfinite(xi) or xi < 0:
             raise InputError(f"damping xi must be finite and >= 0 (in s), got {xi!r}")
         object.__setattr__(self, "xi", float(xi))
-
-
-def _on_every_rank(comm, work):
-    """``work()`` on every rank; if it raised on any, raise the first rank's error on all.
-
-    For the per-rank part of a collective build (each rank assembles its own
-    rows): an error on one rank must not leave the others waiting in the next
-    collective call. Collective on comm.
-    """
-    try:
-        result, error = work(), None
-    except Exception as exc:
-        result, error = None, exc
-    if comm.getSize() > 1:
-        failed = [e for e in comm.tompi4py().allgather(error) if e is not None]
-        if failed:
-            raise failed[0]
-    elif error is not None:
-        raise error
-    return result
-
-
-def _petsc_comm(comm):
-    if comm is None:
-        return PETSc.COMM_WORLD
-    if isinstance(comm, PETSc.Comm):
-        return comm
-    return PETSc.Comm(comm)  # an mpi4py communicator
 
 
 class LinearModel:
@@ -251,7 +223,7 @@ class LinearModel:
                                  f"units), got {regularization!r}")
         if grains is not None and grains != packing.grains:
             packing = packing.replace(grains=grains)
-        comm = _petsc_comm(comm)
+        comm = petsc_comm(comm)
 
         network = ContactNetwork.from_packing(packing)
         if not ((network.kind == MOBILE_MOBILE) | (network.kind == MOBILE_WALL)).any():
@@ -300,7 +272,7 @@ class LinearModel:
                 passes.append((False, True))
         c_wall = None
         for stiff, damp in passes:
-            rows = _on_every_rank(comm, lambda stiff=stiff, damp=damp: assemble_rows(
+            rows = on_every_rank(comm, lambda stiff=stiff, damp=damp: assemble_rows(
                 network, layout, (g0, g1), prestress=prestress, damping=mean if damp else None,
                 regularization=regularization, stiffness=stiff))
             k_csr, c_csr = rows.K, rows.C

@@ -207,8 +207,18 @@ class Packing:
         packing, or the error, so all ranks return the same packing or raise
         together. Collective on comm.
         """
-        from .io.packing_file import load_packing
-        return load_packing(path, comm=comm)
+        from ._mpi import on_root
+        from .errors import PackingFileError
+        from .io.packing_file import read_packing_fields
+
+        def read():
+            fields = read_packing_fields(path)
+            try:
+                return cls(**fields)
+            except InputError as exc:
+                raise PackingFileError(f"{path} holds an invalid packing: {exc}") from None
+
+        return on_root(comm, read)
 
     def __eq__(self, other):
         if not isinstance(other, Packing):

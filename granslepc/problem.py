@@ -27,6 +27,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
+from ._mpi import petsc_comm
 from ._petsc import PETSc, SLEPc
 from .errors import InputError
 
@@ -35,14 +36,6 @@ __all__ = ["QuadraticEigenproblem"]
 log = logging.getLogger(__name__)
 
 _EPS = np.finfo(float).eps
-
-
-def _default_comm(comm):
-    if comm is None:
-        return PETSc.COMM_WORLD
-    if isinstance(comm, PETSc.Comm):
-        return comm
-    return PETSc.Comm(comm)
 
 
 def _to_petsc(name, A, comm, n_expected=None):
@@ -153,7 +146,7 @@ class QuadraticEigenproblem:
 
         Collective on model.comm.
         """
-        comm = _default_comm(getattr(model, "comm", None))
+        comm = petsc_comm(getattr(model, "comm", None))
         xi = None
         damping = getattr(model, "damping", None)
         if damping is not None and getattr(damping, "model", None) == "proportional":
@@ -192,7 +185,7 @@ class QuadraticEigenproblem:
 
         Collective on comm.
         """
-        comm = _default_comm(comm)
+        comm = petsc_comm(comm)
         if not np.isfinite(frequency_unit) or frequency_unit <= 0:
             raise InputError(f"frequency_unit must be a positive number, got {frequency_unit!r}")
         Mp = _to_petsc("M", M, comm)

@@ -30,11 +30,13 @@ from pathlib import Path
 
 import numpy as np
 
+from .._mpi import on_root
 from .._version import __version__
 from ..errors import InputError, PackingFileError
 from ..grains import Grains
 
-__all__ = ["SCHEMA_VERSION", "FORMAT", "save_packing", "load_packing", "atomic_path", "on_root"]
+__all__ = ["SCHEMA_VERSION", "FORMAT", "save_packing", "read_packing_fields", "atomic_path",
+           "on_root"]
 
 SCHEMA_VERSION = 1
 FORMAT = "granslepc-packing"
@@ -105,10 +107,14 @@ def save_packing(packing, path) -> None:
             f.attrs["complete"] = True
 
 
-def _read(path):
-    import h5py
+def read_packing_fields(path) -> dict:
+    """The keyword arguments of :class:`~granslepc.Packing` stored in the file ``path``.
 
-    from ..packing import Packing
+    This module knows the schema, not the class: :meth:`Packing.load` builds
+    the packing (and broadcasts it under MPI). Raises PackingFileError for a
+    missing, foreign, incomplete or damaged file.
+    """
+    import h5py
 
     path = Path(path)
     if not path.exists():
@@ -135,10 +141,7 @@ def _read(path):
             raise PackingFileError(f"{path} lacks {exc} required by the packing schema") from None
         except OSError as exc:
             raise PackingFileError(f"{path} is damaged ({exc})") from None
-    try:
-        return Packing(grains=grains, metadata=meta, **arrays)
-    except InputError as exc:
-        raise PackingFileError(f"{path} holds an invalid packing: {exc}") from None
+    return {"grains": grains, "metadata": meta, **arrays}
 
 
 def _plain(v):
@@ -147,33 +150,3 @@ def _plain(v):
     if isinstance(v, np.generic):
         return v.item()
     return v
-
-
-def on_root(comm, work):
-    """Run ``work()`` on rank 0 of ``comm`` and broadcast its result or its error.
-
-    Any exception of rank 0 (not only granslepc's own) is broadcast and raised
-    on every rank, so that no rank is left waiting in the broadcast.
-    Collective on comm.
-    """
-    if comm is None or comm.size == 1:
-        return work()
-    result = error = None
-    if comm.rank == 0:
-        try:
-            result = work()
-        except Exception as exc:  # every rank must learn of it, or the others hang
-            error = exc
-    result, error = comm.bcast((result, error), root=0)
-    if error is not None:
-        raise error
-    return result
-
-
-def load_packing(path, comm=None):
-    """Read a packing file; with an mpi4py ``comm``, rank 0 reads and broadcasts.
-
-    Errors are broadcast too, so every rank raises the same exception.
-    Collective on comm.
-    """
-    return on_root(comm, lambda: _read(path))
