@@ -513,6 +513,41 @@ def scipy_stiffness(network, friction, layout=None, *, prestress=False) -> sp.cs
     return assemble_rows(network, layout, prestress=prestress, dtype=float).K
 
 
+#: ``zero_mode_grains`` is dense (eigh of K): at most this many dofs.
+ZERO_MODE_MAX_DOF = 8000
+
+
+def zero_mode_grains(network, friction, *, rtol=1e-9) -> np.ndarray:
+    """Packing indices of the grains that move in a zero mode of K (dense, small systems).
+
+    The zero modes are the eigenvectors of the mass-scaled stiffness
+    ``M^-1/2 K M^-1/2`` with eigenvalue ``<= rtol`` times the largest; a grain
+    carries one when its share of their squared amplitude exceeds 1e-6.
+    Mechanisms stay in a model unless asked otherwise
+    (``LinearModel.from_packing(..., mechanisms="remove")``).
+
+    Raises
+    ------
+    InputError
+        More than ``ZERO_MODE_MAX_DOF`` dofs (a dense eigendecomposition).
+    """
+    from scipy.linalg import eigh
+
+    layout = dof_layout(network, friction)
+    if layout.n_dof > ZERO_MODE_MAX_DOF:
+        raise InputError(f"finding the zero modes of K is dense: {layout.n_dof} dof is more "
+                         f"than {ZERO_MODE_MAX_DOF}; keep the mechanisms (the mode solvers "
+                         "report them as zero modes)")
+    K = scipy_stiffness(network, friction, layout).toarray()
+    w = 1.0 / np.sqrt(layout.mass_diagonal)
+    lam, vec = eigh(w[:, None] * K * w[None, :])
+    zero = lam <= rtol * max(lam.max(), 0.0)
+    if not zero.any():
+        return np.zeros(0, np.int64)
+    weight = (np.abs(vec[:, zero]) ** 2).sum(axis=1).reshape(-1, layout.dofs_per_grain).sum(1)
+    return layout.grain_ids[weight > 1e-6]
+
+
 # -- PETSc ---------------------------------------------------------------------
 
 def mark_symmetric(A):

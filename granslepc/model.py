@@ -51,6 +51,7 @@ from .assembly import (
     petsc_vec,
     release_memory,
     used_contacts,
+    zero_mode_grains,
 )
 from .errors import InputError
 from .network import MOBILE_MOBILE, MOBILE_WALL, ContactNetwork, normalize_friction
@@ -93,6 +94,24 @@ class Damping:
         if not math.isfinite(xi) or xi < 0:
             raise InputError(f"damping xi must be finite and >= 0 (in s), got {xi!r}")
         object.__setattr__(self, "xi", float(xi))
+
+
+def _remove_rattlers(network, friction, mechanisms, allow_empty):
+    """Rattlers (topology), then, when asked, the grains of zero modes of K, until stable."""
+    reduced, found = network.remove_rattlers(friction, allow_empty=True)
+    while mechanisms and reduced.mobile.any():
+        floppy = zero_mode_grains(reduced, friction)
+        if floppy.size == 0:
+            break
+        log.warning("mechanisms='remove': removing the %d grains of zero modes of K",
+                    floppy.size)
+        reduced, more = reduced.without(floppy).remove_rattlers(friction, allow_empty=True)
+        found = np.union1d(found, np.union1d(floppy, more))
+    if not reduced.mobile.any() and not allow_empty:
+        raise InputError(f"all {int(network.mobile.sum())} mobile grains are rattlers"
+                         f"{' or in mechanisms' if mechanisms else ''} (friction "
+                         f"{friction!r}): nothing is held by the walls")
+    return reduced, found
 
 
 class LinearModel:
@@ -162,7 +181,7 @@ class LinearModel:
     @classmethod
     def from_packing(cls, packing, grains=None, *, friction="slip", damping=None,
                      prestress=False, rattlers="remove", regularization=None,
-                     comm=None) -> LinearModel:
+                     mechanisms="keep", comm=None) -> LinearModel:
         """Linearize the contact mechanics of a settled packing.
 
         Parameters
@@ -188,6 +207,14 @@ class LinearModel:
             Reduced stiffness (units of ``stiffness_unit``) tying each kept
             rattler dof to the ground; default 1e-8 with ``rattlers="keep"``.
             0 keeps K exactly as linearized (singular when rattlers exist).
+        mechanisms : {"keep", "remove"}
+            Grains that are held (enough contacts, a path to a wall) but move in
+            a zero mode of K, e.g. a frictionless simple-cubic lattice shearing
+            sideways. "keep" (default): they stay, with their mass, and the mode
+            solvers report each zero mode once (``ModeSet.zero_modes``).
+            "remove": the grains of every zero mode are removed like rattlers
+            (dense, at most ``assembly.ZERO_MODE_MAX_DOF`` dofs), and the
+            rattler rule is applied again to what remains.
         comm : PETSc.Comm or mpi4py communicator, optional
             Default PETSc.COMM_WORLD.
 
@@ -212,6 +239,9 @@ class LinearModel:
             raise InputError(f"damping must be a Damping, got {type(damping).__name__}")
         if rattlers not in ("remove", "keep"):
             raise InputError(f"unknown rattlers option {rattlers!r}: use 'remove' or 'keep'")
+        if mechanisms not in ("remove", "keep"):
+            raise InputError(f"unknown mechanisms option {mechanisms!r}: use 'keep' or "
+                             "'remove'")
         if regularization is not None:
             if rattlers != "keep":
                 raise InputError("regularization applies to kept rattlers only: pass "
@@ -231,7 +261,8 @@ class LinearModel:
                              "walls: there is nothing to linearize")
         if not network.mobile.any():
             raise InputError("the packing has no mobile grains (all are walls)")
-        reduced, found = network.remove_rattlers(friction, allow_empty=rattlers == "keep")
+        reduced, found = _remove_rattlers(network, friction, mechanisms == "remove",
+                                          allow_empty=rattlers == "keep")
         if rattlers == "remove":
             network, removed, reg = reduced, found, None
         else:

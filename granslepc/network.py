@@ -4,7 +4,8 @@ Pure numpy/scipy (no PETSc). A :class:`ContactNetwork` is built once from a
 :class:`~granslepc.packing.Packing` and feeds the linear model
 (:mod:`granslepc.model`). Rattlers (grains with too few contacts to be held)
 and floating clusters are found by :meth:`ContactNetwork.remove_rattlers`,
-which reports every grain it removes.
+which reports every grain it removes. The network is topology and geometry
+only: it knows nothing of stiffness matrices (:mod:`granslepc.assembly`).
 
 Conventions (PHYSICS.md section 2)
 ----------------------------------
@@ -39,7 +40,7 @@ from .grains import Grains
 from .packing import readonly_copy
 
 __all__ = ["ContactNetwork", "MOBILE_MOBILE", "MOBILE_WALL", "WALL_WALL",
-           "MAX_RELATIVE_OVERLAP", "normalize_friction"]
+           "MAX_RELATIVE_OVERLAP", "MIN_CONTACTS", "normalize_friction"]
 
 log = logging.getLogger(__name__)
 
@@ -57,13 +58,11 @@ MAX_RELATIVE_OVERLAP = 0.1
 #: where the contact forces alone must balance. Under gravity, on a wall, three
 #: contacts with non-coplanar normals hold a frictionless sphere (the top grains of
 #: a settled pack rest in such pockets), and the 4-contact rule removes every grain
-#: of the shipped N = 14 pack, whose 14 x 3 dof the paper analyses. Grains that are
-#: held by 3 contacts only in appearance (coplanar normals, collective mechanisms)
-#: are caught by the null-space check that follows.
+#: of the shipped N = 14 pack, whose 14 x 3 dof the paper analyses. Grains held by
+#: enough contacts but free to move collectively (coplanar normals, a frictionless
+#: lattice shearing sideways) are mechanisms, not rattlers: they keep their mass
+#: in the model and their motions are zero modes of K (PHYSICS.md section 4).
 MIN_CONTACTS = {"slip": 3, "stick": 3}
-
-#: Systems with at most this many degrees of freedom get the null-space check.
-NULL_SPACE_MAX_DOF = 1500
 
 
 def normalize_friction(friction) -> str:
@@ -257,25 +256,25 @@ class ContactNetwork:
         return replace(net, removed=np.union1d(self.removed, grains))
 
     # -- rattlers ----------------------------------------------------------
-    def remove_rattlers(self, friction, *, null_space_check=None, allow_empty=False):
-        """Remove rattlers and floating clusters iteratively.
+    def remove_rattlers(self, friction, *, allow_empty=False):
+        """Remove rattlers and floating clusters iteratively (topology only).
 
         A mobile grain with fewer than 3 contacts cannot be held and is removed
-        (see ``MIN_CONTACTS`` for why 3 and not 4 in the frictionless case); its neighbours
-        lose a contact, so the rule is applied until nothing changes. A
+        (see ``MIN_CONTACTS`` for why 3 and not 4 in the frictionless case); its
+        neighbours lose a contact, so the rule is applied until nothing changes. A
         connected group of mobile grains with no path to a wall can move
-        rigidly and is removed whole. On small systems (at most 1500 degrees of
-        freedom, or when ``null_space_check`` is True) the stiffness matrix of
-        what remains is then checked for zero modes; the grains that carry a
-        zero mode are removed too, and the whole procedure repeats.
+        rigidly and is removed whole. The rule depends only on who touches whom,
+        never on the size of the system. Mechanisms (grains held by enough
+        contacts that can still move collectively, e.g. a frictionless
+        simple-cubic layer sliding sideways) stay: their motions are zero modes of
+        the stiffness matrix, which the mode solvers report as such
+        (``LinearModel.from_packing(..., mechanisms="remove")`` removes them on
+        request).
 
         Parameters
         ----------
         friction : {"slip", "stick"}
             Frictionless (3 dof per grain) or perfect stick (6 dof per grain).
-        null_space_check : bool or None
-            Force the dense null-space check on (True) or off (False); None
-            (default) checks when the system has at most 1500 dof.
         allow_empty : bool
             Return an empty network instead of raising when every grain goes
             (to list the rattlers of a model that keeps them).
@@ -297,33 +296,18 @@ class ContactNetwork:
         net = self
         removed = []
         while True:
-            while True:  # coordination rule, iterated
-                z = net.coordination
-                weak = np.flatnonzero(net.mobile & (z < zmin))
+            z = net.coordination
+            weak = np.flatnonzero(net.mobile & (z < zmin))
+            if weak.size:
+                log.info("rattlers (< %d contacts): removing %d grains", zmin, weak.size)
+            else:
+                weak = net._floating_grains()
                 if weak.size == 0:
                     break
-                log.info("rattlers (< %d contacts): removing %d grains", zmin, weak.size)
-                removed.append(weak)
-                net = net.without(weak)
-            floating = net._floating_grains()
-            if floating.size:
                 log.info("floating clusters (no path to a wall): removing %d grains",
-                         floating.size)
-                removed.append(floating)
-                net = net.without(floating)
-                continue
-            if not net.mobile.any():
-                break
-            n_dof = int(net.mobile.sum()) * (3 if friction == "slip" else 6)
-            check = n_dof <= NULL_SPACE_MAX_DOF if null_space_check is None else null_space_check
-            if not check:
-                break
-            floppy = net._null_space_grains(friction)
-            if floppy.size == 0:
-                break
-            log.info("zero modes of K: removing the %d grains that carry them", floppy.size)
-            removed.append(floppy)
-            net = net.without(floppy)
+                         weak.size)
+            removed.append(weak)
+            net = net.without(weak)
         removed = np.unique(np.concatenate(removed)) if removed else np.zeros(0, np.int64)
         if not net.mobile.any() and not allow_empty:
             raise InputError(f"all {int(self.mobile.sum())} mobile grains are rattlers (friction "
@@ -343,18 +327,3 @@ class ContactNetwork:
         anchored = np.zeros(label.max() + 1, dtype=bool)
         anchored[label[self.fixed]] = True
         return np.flatnonzero(self.mobile & ~anchored[label])
-
-    def _null_space_grains(self, friction, rtol=1e-9) -> np.ndarray:
-        """Grains with weight in the null space of the mass-scaled stiffness (dense)."""
-        from scipy.linalg import eigh
-
-        from .assembly import dof_layout, scipy_stiffness
-        layout = dof_layout(self, friction)
-        K = scipy_stiffness(self, friction, layout).toarray()
-        w = 1.0 / np.sqrt(layout.mass_diagonal)
-        lam, vec = eigh(w[:, None] * K * w[None, :])
-        zero = lam <= rtol * max(lam.max(), 0.0)
-        if not zero.any():
-            return np.zeros(0, np.int64)
-        weight = (np.abs(vec[:, zero]) ** 2).sum(axis=1).reshape(-1, layout.dofs_per_grain).sum(1)
-        return layout.grain_ids[weight > 1e-6]

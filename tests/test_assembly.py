@@ -67,7 +67,7 @@ def test_grain_ranges_are_contiguous_and_cover():
 def test_row_ranges_stack_to_the_whole_matrix(friction):
     """Rows assembled by pieces (as the ranks do) equal the whole assembly, wall coupling too."""
     net = ContactNetwork.from_packing(synthetic_packing(300, seed=3).packing)
-    net, _ = net.remove_rattlers(friction, null_space_check=False)
+    net, _ = net.remove_rattlers(friction)
     layout = dof_layout(net, friction)
     whole = assemble_rows(net, layout, prestress=True, damping=(1.0, 0.8))
     cuts = grain_ranges(layout.n_grains, 3)

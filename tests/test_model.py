@@ -122,9 +122,12 @@ def test_symmetric_and_positive_semidefinite(name, request):
         assert abs(A - A.T).max() <= 4 * EPS * abs(A).max()
         lam = sl.eigvalsh(A.toarray())
         assert lam[0] >= -1e-12 * lam[-1]
-    # rattlers removed: K itself is positive definite (no zero mode left)
+    # rattlers removed: K itself is positive definite (no zero mode left), its smallest
+    # eigenvalue above eigh's roundoff (n eps ||K||; 16x margin). The frictionless model
+    # keeps grains held by three nearly coplanar contacts (soft: 1e-10 of the top), which
+    # are held, not rattlers: the rattler rule is topological, whatever the size
     lam = sl.eigh(K.toarray(), M.toarray(), eigvals_only=True)
-    assert lam[0] > 1e-9 * lam[-1]
+    assert lam[0] > 16 * len(lam) * EPS * lam[-1]
     assert sp.isspmatrix_csr(K) and K.dtype == np.float64
     assert M.nnz == model.n_dof
 
@@ -306,6 +309,33 @@ def test_keep_rattlers_regularises_them():
     np.testing.assert_array_equal(block, 1e-6 * np.eye(6))
     lam = sl.eigh(K.toarray(), M.toarray(), eigvals_only=True)
     assert lam[0] > 0
+
+
+def test_mechanisms_stay_with_their_mass_unless_removal_is_asked():
+    """A frictionless simple-cubic lattice shears freely (a mechanism, 18 grains with 5-6
+    contacts each): every grain stays, with its mass, so M~(0) is the whole mobile mass;
+    asked to remove mechanisms, nothing is left. With friction the lattice is rigid."""
+    case = column_lattice(2, columns=(3, 3), overlap=1e-3, lateral_contacts=True)
+    packing = case.packing
+    model = LinearModel.from_packing(packing, friction="slip", comm=SELF)
+    assert model.n_grains == 18 and model.removed_rattlers.size == 0
+    assert model.total_mass == pytest.approx(18 * case.expected["mass"], rel=4 * EPS)
+    # the static effective mass M~(0) = 1_z^T M K^-1 (-f_w(0)) with K singular on the
+    # mechanism: solve on the range of K (the wall force has no component in its null space)
+    M, _, K = model.to_scipy()
+    f0 = -model.vector_to_numpy(model.wall_stiffness).real  # f_w(0)
+    u = sl.lstsq(K.toarray(), f0)[0]
+    weights = model.vector_to_numpy(model.mass_weights).real
+    assert weights @ u * model.mass_unit == pytest.approx(model.total_mass, rel=1e-9)
+    with pytest.raises(InputError, match="all 18 mobile grains are rattlers or in mechanisms"):
+        LinearModel.from_packing(packing, friction="slip", mechanisms="remove", comm=SELF)
+    kept = LinearModel.from_packing(packing, friction="slip", mechanisms="remove",
+                                    rattlers="keep", comm=SELF)
+    assert kept.rattlers.size == 18
+    rigid = LinearModel.from_packing(packing, friction="stick", mechanisms="remove", comm=SELF)
+    assert rigid.n_grains == 18
+    with pytest.raises(InputError, match="mechanisms option 'drop'"):
+        LinearModel.from_packing(packing, mechanisms="drop", comm=SELF)
 
 
 # -- finite differences of the DEM forces --------------------------------------------

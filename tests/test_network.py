@@ -128,7 +128,7 @@ def test_rattlers_removed_exactly(friction):
     z = net.coordination
     assert z[case.expected["bridge"]] == 3 and z[case.expected["top"]] == 1
     assert (z[case.expected["tetra"]] == 3).all() and z[case.expected["zero"]] == 0
-    reduced, removed = net.remove_rattlers(friction, null_space_check=True)
+    reduced, removed = net.remove_rattlers(friction)
     np.testing.assert_array_equal(removed, case.expected[f"rattlers_{friction}"])
     np.testing.assert_array_equal(reduced.removed, removed)
     assert not reduced.mobile[removed].any()
@@ -144,24 +144,21 @@ def test_rattler_cascade_with_friction():
     net = ContactNetwork.from_packing(case.packing)
     b, t = case.expected["bridge"], case.expected["top"]
     assert net.without([t]).coordination[b] == 2
-    reduced, removed = net.remove_rattlers("stick", null_space_check=False)
+    reduced, removed = net.remove_rattlers("stick")
     assert b in removed and t in removed
 
 
-def test_floppy_lattice_found_by_null_space():
-    """A frictionless simple-cubic lattice has 5-6 contacts per grain but shears freely:
-    only the null-space check sees it, and then every grain is a rattler."""
-    packing = column_lattice(2, columns=(3, 3), overlap=1e-3, lateral_contacts=True).packing
-    net = ContactNetwork.from_packing(packing)
-    kept, removed = net.remove_rattlers("slip", null_space_check=False)
-    assert removed.size == 0
-    with pytest.raises(InputError, match="all 18 mobile grains are rattlers"):
-        net.remove_rattlers("slip", null_space_check=True)
-    empty, removed = net.remove_rattlers("slip", null_space_check=True, allow_empty=True)
-    assert removed.size == 18 and not empty.mobile.any()
-    # with friction the same lattice is rigid
-    _, removed = net.remove_rattlers("stick", null_space_check=True)
-    assert removed.size == 0
+def test_a_floppy_lattice_is_a_mechanism_not_rattlers():
+    """A frictionless simple-cubic lattice has 5-6 contacts per grain and a path to the
+    wall from each: no grain is a rattler, whatever the lattice's size (it shears freely,
+    a mechanism that the model keeps and the solvers report as zero modes)."""
+    for columns, layers in (((3, 3), 2), ((4, 4), 6)):
+        packing = column_lattice(layers, columns=columns, overlap=1e-3,
+                                 lateral_contacts=True).packing
+        net = ContactNetwork.from_packing(packing)
+        for friction in ("slip", "stick"):
+            kept, removed = net.remove_rattlers(friction)
+            assert removed.size == 0 and kept.mobile.sum() == columns[0] * columns[1] * layers
 
 
 def test_unknown_friction():
