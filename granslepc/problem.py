@@ -29,7 +29,7 @@ import scipy.sparse as sp
 
 from ._mpi import petsc_comm
 from ._petsc import PETSc, SLEPc
-from .errors import InputError
+from .errors import ConvergenceError, InputError
 
 __all__ = ["QuadraticEigenproblem"]
 
@@ -84,9 +84,17 @@ def _local_csr(A: PETSc.Mat) -> sp.csr_matrix:
     return sp.csr_matrix((data, indices, indptr), shape=(r1 - r0, A.getSize()[1]))
 
 
+#: Options prefix of the Lanczos EPS that estimates the coefficients' 2-norms.
+NORM_PREFIX = "gs_modes_norm_"
+
+
 def _spectral_radius(A: PETSc.Mat, comm, Bm: PETSc.Mat | None = None) -> float:
-    """Largest |eigenvalue| of a Hermitian A (or of the pencil (A, Bm)), 1e-8 relative."""
+    """Largest |eigenvalue| of a Hermitian A (or of the pencil (A, Bm)), 1e-8 relative.
+
+    SLEPc EPS with the options prefix ``gs_modes_norm_`` (command line wins).
+    """
     eps = SLEPc.EPS().create(comm)
+    eps.setOptionsPrefix(NORM_PREFIX)
     eps.setOperators(A, Bm)
     eps.setProblemType(SLEPc.EPS.ProblemType.HEP if Bm is None else SLEPc.EPS.ProblemType.GHEP)
     eps.setType(SLEPc.EPS.Type.KRYLOVSCHUR)
@@ -99,12 +107,15 @@ def _spectral_radius(A: PETSc.Mat, comm, Bm: PETSc.Mat | None = None) -> float:
         ksp = eps.getST().getKSP()
         ksp.setType(PETSc.KSP.Type.PREONLY)
         ksp.getPC().setType(PETSc.PC.Type.JACOBI)  # only used for a diagonal Bm
-    eps.solve()
-    if eps.getConverged() < 1:
-        raise RuntimeError("the Lanczos estimate of a matrix 2-norm did not converge")
-    value = abs(eps.getEigenvalue(0))
-    eps.destroy()
-    return float(value)
+    try:
+        eps.setFromOptions()
+        eps.solve()
+        if eps.getConverged() < 1:
+            raise ConvergenceError("the Lanczos estimate of a matrix 2-norm did not converge; "
+                                   f"raise -{NORM_PREFIX}eps_max_it")
+        return float(abs(eps.getEigenvalue(0)))
+    finally:
+        eps.destroy()
 
 
 class QuadraticEigenproblem:

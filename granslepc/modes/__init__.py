@@ -1,24 +1,35 @@
 """Complex normal modes of ``(omega^2 M + i omega B - K) x = 0``.
 
-- :func:`solve_modes` -> :class:`ModeSet`: SLEPc PEP (nev near a target, or a
-  window with an independent count) or the dense path;
-- cross-checks usable on their own: :func:`solve_state_space` (the paper's
-  state-space matrix with SLEPc EPS) and :func:`determinant_zeros` (Newton on
-  log det H);
-- :class:`PEPSolver`: the reusable SLEPc object (continuation);
+- :func:`solve_modes` -> :class:`ModeSet`: validate the arguments, choose a
+  strategy, run it, check its pairs;
+- the strategies (one interface, ``pairs(request, tol=)``,
+  :mod:`granslepc.modes.strategy`): :class:`PEPSolver` (SLEPc PEP, reusable:
+  continuation), :class:`DenseSolver` (LAPACK), :class:`StateSpaceSolver`
+  (the paper's state-space matrix with SLEPc EPS), :class:`DeterminantSolver`
+  (Newton on log det H); the requests :class:`NearTarget`, :class:`Window`,
+  :class:`All`, :class:`Starts`;
+- cross-checks usable on their own: :func:`solve_state_space`,
+  :func:`determinant_zeros`, :func:`dense_modes`;
 - :func:`undamped_modes` (sparse, SLEPc) and :func:`damped_estimate` (the
   damped frequency an undamped mode predicts: targets, starting points);
-- :func:`backward_errors`, :func:`refine_pairs`.
+- accuracy: :func:`accepted_error`, :func:`backward_errors`,
+  :func:`pair_errors`, :func:`refine_pairs`.
 """
 
-from .determinant import determinant_zeros
-from .modeset import ModeSet
+from .dense import DenseSolver, dense_modes
+from .determinant import DeterminantSolver, determinant_zeros
+from .finalize import accepted_error
+from .modeset import ModeSet, WindowCount
 from .pep import PEP_TYPES, PEPSolver
-from .refine import backward_errors, refine_pairs
-from .solve import solve_modes
-from .statespace import solve_state_space
+from .refine import backward_errors, pair_errors, refine_pairs
+from .requests import All, NearTarget, Pairs, Starts, Window
+from .solve import METHODS, solve_modes
+from .statespace import StateSpaceSolver, solve_state_space
+from .strategy import ModeSolver
 from .undamped import damped_estimate, undamped_modes
 
-__all__ = ["solve_modes", "ModeSet", "PEPSolver", "PEP_TYPES", "solve_state_space",
-           "determinant_zeros", "backward_errors", "refine_pairs", "undamped_modes",
-           "damped_estimate"]
+__all__ = ["solve_modes", "ModeSet", "WindowCount", "PEPSolver", "PEP_TYPES", "DenseSolver",
+           "StateSpaceSolver", "DeterminantSolver", "ModeSolver", "METHODS", "NearTarget",
+           "Window", "All", "Starts", "Pairs", "solve_state_space", "determinant_zeros",
+           "dense_modes", "accepted_error", "backward_errors", "pair_errors", "refine_pairs",
+           "undamped_modes", "damped_estimate"]

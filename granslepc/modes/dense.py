@@ -18,7 +18,14 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ["dense_modes"]
+from .._mpi import on_root
+from .requests import All, NearTarget, Pairs, Window
+from .strategy import ModeSolver
+
+__all__ = ["dense_modes", "DenseSolver", "DENSE_AUTO_MAX"]
+
+#: method="auto" solves problems with at most this many dofs densely.
+DENSE_AUTO_MAX = 200
 
 
 def _dense_rank0(M, B, K, vectors: bool):
@@ -71,18 +78,23 @@ def dense_modes(problem, *, vectors=True):
     Collective on problem.comm.
     """
     M, B, K = problem.to_scipy()
-    mpi = problem.comm.tompi4py()
-    result, error = None, None
-    if mpi.rank == 0:
-        try:
-            result = _dense_rank0(M, B, K, vectors)
-        except Exception as exc:  # broadcast, so that every rank raises together
-            error = exc
-    error = mpi.bcast(error, root=0)
-    if error is not None:
-        raise error
-    omega, X = mpi.bcast(result, root=0)
+    omega, X = on_root(problem.comm, lambda: _dense_rank0(M, B, K, vectors))
     if X is None:
         return omega, None
     r0, r1 = problem.ownership_range
     return omega, np.ascontiguousarray(X[r0:r1])
+
+
+class DenseSolver(ModeSolver):
+    """Every mode by LAPACK (:func:`dense_modes`); windows and targets select from them.
+
+    For small and medium problems (O(n^3), rank 0, broadcast). Collective.
+    """
+
+    name = "dense"
+    requests = (All, NearTarget, Window)
+
+    def pairs(self, request, *, tol):
+        """All 2n eigenpairs, whatever the request (finalize selects)."""
+        omega, X = dense_modes(self.problem, vectors=True)
+        return Pairs(omega, X, "dense", {})

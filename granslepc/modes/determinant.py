@@ -15,8 +15,76 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..errors import ConvergenceError, InputError
+from .finalize import as_problem, finalize
+from .requests import All, Pairs, Starts
+from .strategy import ModeSolver
 
-__all__ = ["determinant_zeros"]
+__all__ = ["determinant_zeros", "DeterminantSolver", "DETERMINANT_MAX"]
+
+#: The determinant method is dense (an LU of H per Newton step): n <= DETERMINANT_MAX.
+DETERMINANT_MAX = 2000
+
+
+class DeterminantSolver(ModeSolver):
+    """One zero of det H per starting point, by Newton on log det H (dense, small n).
+
+    ``max_it`` Newton steps per zero; ``deflate`` divides out the zeros found
+    so far. No PETSc objects. Collective (computed redundantly on every rank).
+    """
+
+    name = "determinant"
+    requests = (Starts,)
+
+    def __init__(self, problem, *, max_it=500, deflate=True, **options):
+        super().__init__(problem, **options)
+        if problem.n > DETERMINANT_MAX:
+            raise InputError(f"determinant_zeros is dense; n = {problem.n} > {DETERMINANT_MAX}")
+        self.max_it, self.deflate = int(max_it), bool(deflate)
+
+    def pairs(self, request, *, tol):
+        """Newton from each of ``request.points`` (problem units)."""
+        problem = self.problem
+        M, B, K = (A.toarray() for A in problem.to_scipy())
+        fu = problem.frequency_unit
+        found = []
+        eps = np.finfo(float).eps
+        for s in np.atleast_1d(np.asarray(request.points, dtype=complex)):
+            found.append(_newton(M, B, K, complex(s), found if self.deflate else [],
+                                 self.max_it, eps, fu))
+        omega = np.array(found, dtype=complex)
+        r0, r1 = problem.ownership_range
+        X = np.empty((r1 - r0, len(omega)), complex)
+        for j, w in enumerate(omega):
+            _, _, vh = np.linalg.svd(K - 1j * w * B - w * w * M)
+            X[:, j] = vh[-1].conj()[r0:r1]
+        return Pairs(omega, X, "determinant", {})
+
+
+def _newton(M, B, K, w, found, max_it, eps, fu):
+    """A zero of det H from w (problem units), deflating ``found``."""
+    s = w
+    prev = np.inf
+    for _ in range(max_it):
+        H = K - 1j * w * B - w * w * M
+        Hp = -1j * B - 2 * w * M
+        try:
+            lu = sla.lu_factor(H, check_finite=False)
+        except (ValueError, sla.LinAlgError):
+            return w  # exactly singular: w is a zero
+        g = np.trace(sla.lu_solve(lu, Hp, check_finite=False))
+        if found:
+            g -= np.sum(1.0 / (w - np.asarray(found)))
+        if not np.isfinite(g) or g == 0:
+            return w
+        step = 1.0 / g
+        w -= step
+        if abs(step) <= 4 * eps * abs(w):
+            return w
+        if abs(step) <= 1e-10 * abs(w) and abs(step) >= 0.5 * prev:
+            return w  # stagnation at roundoff level (no more quadratic decrease)
+        prev = abs(step)
+    raise ConvergenceError(f"Newton on det H from {s * fu:.6g} rad/s did not converge "
+                           f"in {max_it} steps; start closer to a zero")
 
 
 def determinant_zeros(problem, starts, *, tol=1e-10, max_it=500, deflate=True,
@@ -50,45 +118,9 @@ def determinant_zeros(problem, starts, *, tol=1e-10, max_it=500, deflate=True,
 
     Collective on problem.comm (computed redundantly on every rank).
     """
-    from .solve import finalize
-
-    if problem.n > 2000:
-        raise InputError(f"determinant_zeros is dense; n = {problem.n} > 2000")
-    M, B, K = (A.toarray() for A in problem.to_scipy())
-    fu = problem.frequency_unit
-    found = []
-    eps = np.finfo(float).eps
-    for s in np.atleast_1d(np.asarray(starts, dtype=complex)) / fu:
-        w = complex(s)
-        prev = np.inf
-        for _ in range(max_it):
-            H = K - 1j * w * B - w * w * M
-            Hp = -1j * B - 2 * w * M
-            try:
-                lu = sla.lu_factor(H, check_finite=False)
-            except (ValueError, sla.LinAlgError):
-                break  # exactly singular: w is a zero
-            g = np.trace(sla.lu_solve(lu, Hp, check_finite=False))
-            if deflate and found:
-                g -= np.sum(1.0 / (w - np.asarray(found)))
-            if not np.isfinite(g) or g == 0:
-                break
-            step = 1.0 / g
-            w -= step
-            if abs(step) <= 4 * eps * abs(w):
-                break
-            if abs(step) <= 1e-10 * abs(w) and abs(step) >= 0.5 * prev:
-                break  # stagnation at roundoff level (no more quadratic decrease)
-            prev = abs(step)
-        else:
-            raise ConvergenceError(f"Newton on det H from {s * fu:.6g} rad/s did not converge "
-                                   f"in {max_it} steps; start closer to a zero")
-        found.append(w)
-    omega = np.array(found, dtype=complex)
-    r0, r1 = problem.ownership_range
-    X = np.empty((r1 - r0, len(omega)), complex)
-    for j, w in enumerate(omega):
-        _, _, vh = np.linalg.svd(K - 1j * w * B - w * w * M)
-        X[:, j] = vh[-1].conj()[r0:r1]
-    return finalize(problem, omega, X, method="determinant", tol=tol, vectors=vectors,
-                    options={}, on_inaccurate=on_inaccurate, half=False)
+    problem = as_problem(problem)
+    points = tuple(np.atleast_1d(np.asarray(starts, dtype=complex)) / problem.frequency_unit)
+    with DeterminantSolver(problem, max_it=max_it, deflate=deflate) as solver:
+        found = solver.pairs(Starts(points), tol=tol)
+    return finalize(problem, found, All(), tol=tol, vectors=vectors,
+                    on_inaccurate=on_inaccurate, half=False)

@@ -35,7 +35,9 @@ import numpy as np
 from .._petsc import PETSc, SLEPc
 from ..errors import ConvergenceError, InputError
 from ._slepc import DEFAULT_LU, direct_st
-from .options import OptionsManager
+from .finalize import accepted_error
+from .requests import NearTarget, Pairs
+from .strategy import ModeSolver
 
 __all__ = ["PEPSolver", "PEP_TYPES", "DEFAULT_LU"]
 
@@ -45,8 +47,11 @@ PEP_TYPES = ("toar", "stoar", "qarnoldi", "linear", "jd")
 
 
 
-class PEPSolver:
+class PEPSolver(ModeSolver):
     """Reusable shift-and-invert PEP solver of one :class:`QuadraticEigenproblem`.
+
+    As a strategy it serves :class:`NearTarget` requests (and so windows, by
+    marching shifts); :meth:`solve` is the direct call (continuation in xi).
 
     Parameters
     ----------
@@ -59,11 +64,27 @@ class PEPSolver:
     Collective on problem.comm.
     """
 
+    name = "pep"
+    requests = (NearTarget,)
+
     def __init__(self, problem, *, options_prefix="gs_modes_", solver_parameters=None):
-        self.options = OptionsManager(solver_parameters, options_prefix)
-        self.problem = problem
+        super().__init__(problem, options_prefix=options_prefix,
+                         solver_parameters=solver_parameters)
         self.pep = None
         self.last_options = {}
+
+    def pairs(self, request, *, tol):
+        """Converged pairs near ``request.target`` (problem units).
+
+        SLEPc is asked for :func:`accepted_error` of ``tol``: a Krylov method
+        converges geometrically, so the extra digits cost a restart or two, while
+        refining a pair afterwards costs an LU per Newton step (on the synthetic
+        1e4-grain problem, 50 pairs at SLEPc tol 1e-10 had eta up to 7e-12, and
+        each LU of P(w) there takes 4-6 s).
+        """
+        nev = min(int(request.nev), 2 * self.problem.n)
+        omega, X = self.solve(complex(request.target), nev, tol=accepted_error(tol))
+        return Pairs(omega, X, f"pep:{self.pep_type}", dict(self.last_options))
 
     def set_problem(self, problem):
         """Use new operators (same size and layout) in the next solve."""

@@ -97,7 +97,8 @@ def _rayleigh(problem, w, x_local, mpi):
     return complex(roots[np.argmin(np.abs(roots - w))])
 
 
-def refine_pairs(problem, omega, X_local, *, target, max_it=6, which=None, rtol=None):
+def refine_pairs(problem, omega, X_local, *, target, max_it=6, which=None, rtol=None,
+                 options_prefix="gs_modes_refine_"):
     """Newton-type refinement of inaccurate pairs.
 
     Refined are the pairs whose backward error exceeds ``target`` or whose
@@ -106,7 +107,8 @@ def refine_pairs(problem, omega, X_local, *, target, max_it=6, which=None, rtol=
     Each step: w <- root nearest w of the complex-symmetric Rayleigh functional
     ``x^T P(w) x = 0`` (M, B, K symmetric, so the left eigenvector is conj(x)),
     then one step of nonlinear inverse iteration ``x <- P(w)^-1 P'(w) x`` with an
-    LU of P(w) (MUMPS, which pivots). Locally cubic for simple eigenvalues.
+    LU of P(w) (MUMPS, which pivots). Locally cubic for simple eigenvalues. The
+    KSP takes the options prefix ``options_prefix`` (``-gs_modes_refine_pc_type``...).
 
     Returns
     -------
@@ -136,36 +138,52 @@ def refine_pairs(problem, omega, X_local, *, target, max_it=6, which=None, rtol=
     # MUMPS also serially: P(w) is nearly singular by design and PETSc's own LU
     # does not pivot
     pc.setFactorSolverType(DEFAULT_LU)
-    for j in todo:
-        w, x = omega[j], X_local[:, j].copy()
-        best = (eta[j], w, x.copy(), kappa[j])
-        for _ in range(max_it):
-            w = _rayleigh(problem, w, x, mpi)
-            e, k = (v[0] for v in pair_errors(problem, np.array([w]), x[:, None]))
-            if e < best[0]:
-                best = (e, w, x.copy(), k)
-            if good(e, k):
-                break
-            P = problem.evaluate(w)
-            D = problem.derivative(w)
-            ksp.setOperators(P)
-            rhs, sol = D.createVecs()
-            xv = D.createVecRight()
-            xv.setArray(x)
-            D.mult(xv, rhs)
-            try:
-                ksp.solve(rhs, sol)
-            except PETSc.Error:
-                break  # P(w) exactly singular: w is as good as it gets
-            if ksp.getConvergedReason() < 0:
-                break
-            y = sol.getArray().copy()
-            ny = np.sqrt(mpi.allreduce(np.sum(np.abs(y) ** 2)))
-            if not np.isfinite(ny) or ny == 0:
-                break
-            x = y / ny
-            for obj in (P, D, rhs, sol, xv):
-                obj.destroy()
-        eta[j], omega[j], X_local[:, j], kappa[j] = best
-    ksp.destroy()
+    ksp.setOptionsPrefix(options_prefix)
+    ksp.setFromOptions()
+    try:
+        for j in todo:
+            _refine_one(problem, ksp, j, omega, X_local, eta, kappa, max_it, good, mpi)
+    finally:
+        ksp.destroy()
     return omega, X_local, eta, kappa
+
+
+def _refine_one(problem, ksp, j, omega, X_local, eta, kappa, max_it, good, mpi):
+    """Refine pair j in place (the best iterate is kept). Collective."""
+    w, x = omega[j], X_local[:, j].copy()
+    best = (eta[j], w, x.copy(), kappa[j])
+    for _ in range(max_it):
+        w = _rayleigh(problem, w, x, mpi)
+        e, k = (v[0] for v in pair_errors(problem, np.array([w]), x[:, None]))
+        if e < best[0]:
+            best = (e, w, x.copy(), k)
+        if good(e, k):
+            break
+        y = _inverse_step(problem, ksp, w, x)
+        ny = None if y is None else np.sqrt(mpi.allreduce(np.sum(np.abs(y) ** 2)))
+        if ny is None or not np.isfinite(ny) or ny == 0:
+            break  # P(w) (numerically) singular: w is as good as it gets
+        x = y / ny
+    eta[j], omega[j], X_local[:, j], kappa[j] = best
+
+
+def _inverse_step(problem, ksp, w, x):
+    """Local rows of ``P(w)^-1 P'(w) x``, or None when the solve fails. Collective."""
+    P = problem.evaluate(w)
+    D = problem.derivative(w)
+    rhs, sol = D.createVecs()
+    xv = D.createVecRight()
+    try:
+        ksp.setOperators(P)
+        xv.setArray(x)
+        D.mult(xv, rhs)
+        try:
+            ksp.solve(rhs, sol)
+        except PETSc.Error:
+            return None
+        if ksp.getConvergedReason() < 0:
+            return None
+        return sol.getArray().copy()
+    finally:
+        for obj in (P, D, rhs, sol, xv):
+            obj.destroy()

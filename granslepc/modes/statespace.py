@@ -10,6 +10,8 @@ eigenvalues, no inverse formed).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -17,9 +19,11 @@ from .._petsc import PETSc, SLEPc
 from ..errors import ConvergenceError, InputError
 from ..problem import _local_csr
 from ._slepc import targeted_eps
-from .options import OptionsManager
+from .finalize import as_problem, finalize
+from .requests import All, NearTarget, Pairs
+from .strategy import ModeSolver
 
-__all__ = ["solve_state_space", "state_space_matrix"]
+__all__ = ["solve_state_space", "state_space_matrix", "StateSpaceSolver"]
 
 
 def _interleave(blocks, nl, n):
@@ -65,8 +69,61 @@ def state_space_matrix(problem):
     return _petsc_from_local(A, n, problem.comm), _petsc_from_local(E, n, problem.comm)
 
 
+class StateSpaceSolver(ModeSolver):
+    """The eigenvalues of the state matrix A nearest a target: SLEPc EPS, shift-and-invert.
+
+    Krylov-Schur on ``A`` (or the pencil ``(A, E)`` for a non-diagonal M), the
+    options under the solver's prefix (``-gs_modes_eps_type``...). ``nev``
+    counts eigenvalues of A, both mirror halves. Collective on problem.comm.
+    """
+
+    name = "statespace"
+    requests = (NearTarget,)
+
+    def pairs(self, request, *, tol):
+        """Converged pairs of A near ``request.target``, problem units (omega = i lambda)."""
+        problem, manager = self.problem, self.options
+        n = problem.n
+        nev = int(request.nev)
+        if not 1 <= nev <= 2 * n:
+            raise InputError(f"nev must be in [1, 2n = {2 * n}], got {nev}")
+        A, E = state_space_matrix(problem)
+        eps = SLEPc.EPS().create(problem.comm)
+        try:
+            eps.setOptionsPrefix(manager.prefix)
+            eps.setOperators(A, E)
+            eps.setProblemType(SLEPc.EPS.ProblemType.NHEP if E is None
+                               else SLEPc.EPS.ProblemType.GNHEP)
+            targeted_eps(eps, nev=nev, ncv_max=2 * n, tol=tol, target=-1j * request.target)
+            with manager.inserted_options():
+                eps.setFromOptions()
+                eps.solve()
+                used = manager.used_options()
+            nconv = eps.getConverged()
+            if nconv < nev:
+                raise ConvergenceError(
+                    f"state-space EPS converged {nconv} of {nev} eigenpairs; raise "
+                    f"-{manager.prefix}eps_max_it or -{manager.prefix}eps_ncv")
+            r0, r1 = problem.ownership_range
+            omega = np.empty(nconv, complex)
+            X = np.empty((r1 - r0, nconv), complex)
+            y = A.createVecRight()
+            mpi = problem.comm.tompi4py()
+            for i in range(nconv):
+                omega[i] = 1j * eps.getEigenpair(i, y)
+                x = y.getArray()[0::2]
+                X[:, i] = x / np.sqrt(mpi.allreduce(np.sum(np.abs(x) ** 2)))
+            y.destroy()
+        finally:  # also when SLEPc did not converge: nothing leaks
+            eps.destroy()
+            A.destroy()
+            if E is not None:
+                E.destroy()
+        return Pairs(omega, X, "statespace", used)
+
+
 def solve_state_space(problem, *, nev, target, tol=1e-10, vectors=True,
-                      options_prefix="gs_ss_", solver_parameters=None,
+                      options_prefix="gs_modes_ss_", solver_parameters=None,
                       on_inaccurate="raise"):
     """Modes from the state-space matrix with SLEPc EPS (Krylov-Schur, shift-and-invert).
 
@@ -78,7 +135,7 @@ def solve_state_space(problem, *, nev, target, tol=1e-10, vectors=True,
     target : float or complex
         rad/s; the EPS target is ``lambda_t = -i target / frequency_unit``.
     tol, vectors, options_prefix, solver_parameters, on_inaccurate
-        As in :func:`solve_modes` (EPS options, e.g. ``-gs_ss_eps_type``).
+        As in :func:`solve_modes` (EPS options, e.g. ``-gs_modes_ss_eps_type``).
 
     Returns
     -------
@@ -88,38 +145,12 @@ def solve_state_space(problem, *, nev, target, tol=1e-10, vectors=True,
 
     Collective on problem.comm.
     """
-    from .solve import finalize
-
-    n = problem.n
-    if not 1 <= nev <= 2 * n:
-        raise InputError(f"nev must be in [1, 2n = {2 * n}], got {nev}")
-    manager = OptionsManager(solver_parameters, options_prefix)
-    A, E = state_space_matrix(problem)
-    lam_t = -1j * complex(target) / problem.frequency_unit
-    eps = SLEPc.EPS().create(problem.comm)
-    eps.setOptionsPrefix(manager.prefix)
-    eps.setOperators(A, E)
-    eps.setProblemType(SLEPc.EPS.ProblemType.NHEP if E is None else SLEPc.EPS.ProblemType.GNHEP)
-    targeted_eps(eps, nev=nev, ncv_max=2 * n, tol=tol, target=lam_t)
-    with manager.inserted_options():
-        eps.setFromOptions()
-        eps.solve()
-        used = manager.used_options()
-    nconv = eps.getConverged()
-    if nconv < nev:
-        raise ConvergenceError(f"state-space EPS converged {nconv} of {nev} eigenpairs; raise "
-                               f"-{manager.prefix}eps_max_it or -{manager.prefix}eps_ncv")
-    r0, r1 = problem.ownership_range
-    omega = np.empty(nconv, complex)
-    X = np.empty((r1 - r0, nconv), complex)
-    y = A.createVecRight()
-    mpi = problem.comm.tompi4py()
-    for i in range(nconv):
-        omega[i] = 1j * eps.getEigenpair(i, y)
-        x = y.getArray()[0::2]
-        X[:, i] = x / np.sqrt(mpi.allreduce(np.sum(np.abs(x) ** 2)))
-    eps.destroy()
+    problem = as_problem(problem)
     t = complex(target) / problem.frequency_unit
-    order = np.argsort(np.abs(omega - t), kind="stable")[:nev]
-    return finalize(problem, omega[order], X[:, order], method="statespace", tol=tol,
-                    vectors=vectors, options=used, on_inaccurate=on_inaccurate, half=False)
+    with StateSpaceSolver(problem, options_prefix=options_prefix,
+                          solver_parameters=solver_parameters) as solver:
+        found = solver.pairs(NearTarget(t, nev), tol=tol)
+    order = np.argsort(np.abs(found.omega - t), kind="stable")[:nev]
+    found = replace(found, omega=found.omega[order], vectors=found.vectors[:, order])
+    return finalize(problem, found, All(), tol=tol, vectors=vectors,
+                    on_inaccurate=on_inaccurate, half=False)

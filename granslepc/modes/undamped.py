@@ -20,13 +20,14 @@ import scipy.linalg as sla
 from .._petsc import PETSc, SLEPc
 from ..errors import ConvergenceError, InputError
 from ._slepc import targeted_eps
+from .finalize import as_problem
 from .options import OptionsManager
 from .refine import local_dense
 
 __all__ = ["undamped_modes", "damped_estimate"]
 
 
-def undamped_modes(problem, *, nev, target, tol=1e-10, options_prefix="gs_undamped_",
+def undamped_modes(problem, *, nev, target, tol=1e-10, options_prefix="gs_modes_undamped_",
                    solver_parameters=None):
     """The ``nev`` undamped modes with omega_0 nearest ``target`` (rad/s).
 
@@ -40,8 +41,7 @@ def undamped_modes(problem, *, nev, target, tol=1e-10, options_prefix="gs_undamp
 
     Collective on problem.comm.
     """
-    from .solve import _as_problem
-    problem = _as_problem(problem, None)
+    problem = as_problem(problem)
     if not 1 <= nev <= problem.n:
         raise InputError(f"nev must be in [1, n = {problem.n}], got {nev!r}")
     t = float(target) / problem.frequency_unit
@@ -133,8 +133,7 @@ def damped_estimate(problem, X_local) -> np.ndarray:
     nearer the origin (the slow one, -i (b - sqrt(b^2 - 4mk)) / (2m)).
     Collective.
     """
-    from .solve import _as_problem
-    problem = _as_problem(problem, None)
+    problem = as_problem(problem)
     X_local = np.asarray(X_local, complex)
     if X_local.ndim == 1:
         X_local = X_local[:, None]

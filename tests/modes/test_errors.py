@@ -61,9 +61,9 @@ def test_non_convergence_names_the_option():
 
 def test_inaccurate_pairs_raise_or_are_flagged(monkeypatch):
     """A pair whose backward error cannot be met raises, or is flagged on request."""
-    from granslepc.modes import solve as solve_mod
+    from granslepc.modes import finalize as finalize_mod
     p = problem(14, "stick", "contact", 1e-7)
-    monkeypatch.setattr(solve_mod, "accepted_error", lambda tol: 1e-300)
+    monkeypatch.setattr(finalize_mod, "accepted_error", lambda tol: 1e-300)
     with pytest.raises(AccuracyError, match="backward error"):
         solve_modes(p, method="dense")
     ms = solve_modes(p, method="dense", on_inaccurate="flag")

@@ -45,7 +45,7 @@ def test_parallel_window(comm):
     dense = solve_modes(p, method="dense")
     a, b = 0.5 * (dense.omega.real[19] + dense.omega.real[20]), 0.5 * (
         dense.omega.real[44] + dense.omega.real[45])
-    win = solve_modes(p, window=(a, b), method="pep", solver_parameters={"window_nev": 10})
+    win = solve_modes(p, window=(a, b), method="pep", window_nev=10)
     assert len(win) == 25 and win.count["count"] == 25
     np.testing.assert_allclose(win.omega, dense.omega[20:45], rtol=1e-10)
     assert w0[-1] * fu > b

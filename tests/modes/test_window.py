@@ -37,13 +37,13 @@ def test_window_proportional_inertia_count():
         dense.omega.real[39] + dense.omega.real[40])
     for method in ("pep", "dense"):
         win = solve_modes(p, window=(a, b), method=method,
-                          solver_parameters={"window_nev": 8})
+                          window_nev=8)
         assert win.count["method"] == "inertia" and win.count["count"] == 30
         assert len(win) == 30
         np.testing.assert_allclose(win.omega, dense.omega[10:40], rtol=1e-10)
     # the contour count, asked for explicitly, agrees
     win = solve_modes(p, window=(a, b), method="pep",
-                      solver_parameters={"window_nev": 8, "window_count": "contour"})
+                      window_nev=8, window_count="contour")
     assert win.count == {"method": "contour", "count": 30, "found": 30,
                          "shifts": win.count["shifts"]}
     assert fu > 0
@@ -110,16 +110,16 @@ def test_unresolved_count_one_more_round_or_dense(monkeypatch):
     p = problem(14, "stick", "contact", 0.3 * 2 / w0[-1] * problem(14, "stick").model.time_unit)
     fu = p.frequency_unit
     window = (0.2 * w0[-1] * fu, 0.4 * w0[-1] * fu)
-    params = {"window_nev": 8, "window_count": "contour"}
+    params = {"window_nev": 8, "window_count": "contour"}  # keyword arguments
     # asked for the PEP: one more round with more pairs, then a clear error
     fail_until[0] = 10
     with pytest.raises(AccuracyError, match="could not be resolved.*method='dense'"):
-        solve_modes(p, window=window, method="pep", solver_parameters=params)
+        solve_modes(p, window=window, method="pep", **params)
     assert len(calls) == 2
     # ... and the second round is what it is for: a count that resolves there is accepted
     calls.clear()
     fail_until[0] = 1
-    ms = solve_modes(p, window=window, method="pep", solver_parameters=params)
+    ms = solve_modes(p, window=window, method="pep", **params)
     assert len(calls) == 2 and ms.count["count"] == len(ms) > 0
     # method="auto" above DENSE_AUTO_MAX: solved densely at once, and the dense path's
     # count (every eigenvalue known) resolves
@@ -133,7 +133,7 @@ def test_unresolved_count_one_more_round_or_dense(monkeypatch):
 
 
 def test_full_set_keeps_axis_modes_single():
-    from granslepc.modes.solve import full_set
+    from granslepc.modes.finalize import full_set
     w = full_set(np.array([-2j, 3 - 1j, 0.5 - 0.1j]))
     np.testing.assert_array_equal(w, [-2j, 3 - 1j, 0.5 - 0.1j, -3 - 1j, -0.5 - 0.1j])
 
