@@ -1,7 +1,7 @@
 # The two commands of the README:
 #   make main   -- set up (if needed) and run the main job on the shipped default packing
 #   make test   -- set up (if needed) and run the test suite, serially and under mpiexec -n 2
-.PHONY: setup main test test-serial test-mpi lint bench
+.PHONY: setup main test test-fast test-serial test-mpi lint bench
 
 VENV := .venv
 PYTEST := $(VENV)/bin/python -m pytest -p no:cacheprovider --color=no
@@ -19,6 +19,11 @@ test: setup
 	$(VENV)/bin/ruff check granslepc tests drivers benchmarks
 	$(PYTEST) -q tests
 	$(MPIEXEC) $(PYTEST) -q -m mpi tests
+
+# The fast lane while working: the serial suite without the tests marked slow
+# (DEM runs, N = 400 dense solves and windows, the README example). CI runs `make test`.
+test-fast: setup
+	$(PYTEST) -q -m "not slow" tests
 
 lint: setup
 	$(VENV)/bin/ruff check granslepc tests drivers benchmarks

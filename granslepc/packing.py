@@ -218,7 +218,7 @@ class Packing:
             except InputError as exc:
                 raise PackingFileError(f"{path} holds an invalid packing: {exc}") from None
 
-        return on_root(comm, read)
+        return read() if comm is None else on_root(comm, read)
 
     def __eq__(self, other):
         if not isinstance(other, Packing):

@@ -113,6 +113,7 @@ def test_column_lattice_gives_the_chain_frequencies(lateral):
 
 # -- properties of K and B -----------------------------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["slip_model", "stick_model"])
 def test_symmetric_and_positive_semidefinite(name, request):
     model = request.getfixturevalue(name)
@@ -260,6 +261,7 @@ def test_wall_force_against_full_blocks(small):
     assert abs(full.K[mobile_rows][:, mobile_rows] - K).max() <= 4 * EPS * abs(K).max()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("friction", ["slip", "stick"])
 def test_static_effective_mass_is_the_mobile_mass(friction, small):
     """M_eff(0) = mass_weights . K^{-1} f_w(0) = total mobile mass (PHYSICS.md section 6)."""
@@ -421,6 +423,7 @@ def test_settled_packing_has_no_rattlers(settled, friction):
     assert lam[0] > 1e-9 * lam[-1]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("friction", ["slip", "stick"])
 def test_shipped_400_grain_packing(friction):
     """data/packing_N400.h5: positive definite after rattler removal, M_eff(0) = mobile mass."""

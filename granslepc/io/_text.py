@@ -13,9 +13,19 @@ from pathlib import Path
 
 import numpy as np
 
+from .._mpi import on_root
 from ..errors import InputError, PackingFileError
 from ..packing import Packing
 from .packing_file import atomic_path
+
+
+def _on_root(comm, work):
+    """``work()`` here when ``comm`` is None, else rank 0's result or error on every rank.
+
+    See :func:`granslepc._mpi.on_root`. Collective on comm (when given).
+    """
+    return work() if comm is None else on_root(comm, work)
+
 
 _DEFAULT_PERIODIC = (True, True, False)
 _DEFAULT_GRAVITY = (0.0, 0.0, -9.8)

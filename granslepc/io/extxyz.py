@@ -13,7 +13,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .._mpi import on_root as _on_root
 from .._version import __version__
 from ..errors import InputError, PackingFileError
 from ..grains import Grains
@@ -26,6 +25,7 @@ from ._text import (
     _column,
     _malformed,
     _number,
+    _on_root,
     _periodic_arg,
     _read_lines,
     _table,

@@ -36,10 +36,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .._mpi import on_root
 from ..errors import InputError
 from ..packing import Packing
-from ._text import _check_packing
+from ._text import _check_packing, _on_root
 from .extxyz import read_extxyz, write_extxyz
 from .lammps import read_lammps_data, read_lammps_dump
 from .vtk import write_vtp
@@ -142,7 +141,7 @@ def write_packing(packing, path, format=None, *, comm=None, **options) -> None:
         if options:
             raise InputError(f"HDF5 packing files take no writer options, got {sorted(options)}")
         _check_packing(packing)
-        on_root(comm, lambda: packing.save(path))
+        _on_root(comm, lambda: packing.save(path))
         return
     writer = {"extxyz": write_extxyz, "vtp": write_vtp}[fmt]
     writer(packing, path, comm=comm, **options)

@@ -20,7 +20,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .._mpi import on_root as _on_root
 from ..errors import InputError, PackingFileError
 from ..grains import Grains
 from ..packing import Packing
@@ -31,6 +30,7 @@ from ._text import (
     _line,
     _malformed,
     _number,
+    _on_root,
     _periodic_arg,
     _read_lines,
     _table,

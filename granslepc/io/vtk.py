@@ -6,9 +6,8 @@ import base64
 
 import numpy as np
 
-from .._mpi import on_root as _on_root
 from .._version import __version__
-from ._text import _atomic_write, _check_packing
+from ._text import _atomic_write, _check_packing, _on_root
 
 __all__ = ["write_vtp"]
 

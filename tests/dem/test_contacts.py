@@ -25,6 +25,7 @@ def pressed_pair(overlap, **kw):
     return pair(c - (R - overlap / 2) * n, c + (R - overlap / 2) * n, **kw), n
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("v0", [0.05, 1.0])
 def test_head_on_hertz_collision(v0):
     """Maximum overlap and contact time of an elastic collision (PHYSICS.md 7.3).

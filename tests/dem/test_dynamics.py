@@ -35,6 +35,7 @@ def _vibrate(sim, rng, fraction):
     sim.displace(np.zeros((n, 3)), np.zeros((n, 3)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mu", [0.0, math.inf])
 def test_energy_drift_undamped_jammed_cluster(cluster, mu):
     """Total energy drift below 1e-6 relative over 1e4 steps, no damping, no gravity.

@@ -19,6 +19,7 @@ def contact_problem(friction):
     return problem(14, friction, "contact", xi)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("friction, n_eig", [("slip", 84), ("stick", 168)])
 def test_four_methods_agree(friction, n_eig):
     p = contact_problem(friction)

@@ -78,6 +78,7 @@ def test_n14_pep_and_circle():
     assert ms.backward_error.max() <= 1e-12
 
 
+@pytest.mark.slow
 def test_n400_frictionless_dense_every_mode():
     w0 = undamped(400, "slip")
     xi_r = 0.99 * 2 / w0[-1]
@@ -91,6 +92,7 @@ def test_n400_frictionless_dense_every_mode():
     assert np.all(np.abs(lhs + 2 * w.imag / xi_r) <= 1e-10 * lhs + 64 * EPS * lhs.max())
 
 
+@pytest.mark.slow
 def test_n400_frictional_pep_near_target():
     w0 = undamped(400, "stick")
     xi_r = 0.99 * 2 / w0[-1]

@@ -26,6 +26,7 @@ def test_undamped_modes_match_dense_eigh(n, friction):
     np.testing.assert_allclose(G, np.eye(k), atol=1e-8)
 
 
+@pytest.mark.slow
 def test_damped_estimate_is_exact_for_proportional_damping():
     w0 = undamped(400, "slip")
     tu = problem(400, "slip").model.time_unit
@@ -51,6 +52,7 @@ def test_damped_estimate_is_exact_for_proportional_damping():
     np.testing.assert_allclose(e2, slow[0], rtol=1e-10)
 
 
+@pytest.mark.slow
 def test_damped_estimate_is_first_order_for_contact_damping():
     """The estimate's error shrinks with the square of the damping."""
     w0 = undamped(400, "stick")
@@ -76,6 +78,7 @@ def test_undamped_bad_requests():
         undamped_modes(p, nev=2, target=-1.0)
 
 
+@pytest.mark.slow
 def test_undamped_modes_nearest_in_omega_not_omega_squared():
     """SLEPc ranks by |omega^2 - t^2|, which favours modes below t; the result must be
     the nev nearest in omega (a case with many modes per shift, N = 400 frictionless)."""

@@ -8,6 +8,7 @@ from granslepc.errors import AccuracyError, InputError
 from granslepc.modes import counting, solve_modes
 
 
+@pytest.mark.slow
 def test_window_n400_contact_damping_matches_dense():
     w0 = undamped(400, "slip")
     base = problem(400, "slip")
@@ -49,6 +50,7 @@ def test_window_proportional_inertia_count():
     assert fu > 0
 
 
+@pytest.mark.slow
 def test_overdamped_certificate_exact_for_proportional_damping():
     """A certificate exists iff every mode is overdamped (xi w0 > 2 for the lowest w0).
 
@@ -73,6 +75,7 @@ def test_overdamped_certificate_exact_for_proportional_damping():
         assert counting.overdamped_shift(*under.to_scipy()) is None
 
 
+@pytest.mark.slow
 def test_depth_bound_holds_for_every_mode():
     # light damping (beta/2 binds) and heavy damping (sqrt(||K||/lambda_min(M)) binds,
     # 20x sharper; frictionless N = 400 at 0.08 ms keeps 115 modes off the axis)
@@ -86,6 +89,7 @@ def test_depth_bound_holds_for_every_mode():
     assert p.depth_bound(0.0) < 0.05 * p.damping_bound
 
 
+@pytest.mark.slow
 def test_window_in_an_overdamped_problem_fails_fast_with_the_reason():
     # frictional N = 400 with contact damping 0.08 ms: every mode is overdamped
     # (the lowest stick omega_n0 is 3.5e4 rad/s); this window once ran for minutes
@@ -94,6 +98,7 @@ def test_window_in_an_overdamped_problem_fails_fast_with_the_reason():
         solve_modes(p, window=(6e3, 7e3), method="pep")
 
 
+@pytest.mark.slow
 def test_unresolved_count_one_more_round_or_dense(monkeypatch):
     calls = []
     real = counting.contour_count
@@ -138,6 +143,7 @@ def test_full_set_keeps_axis_modes_single():
     np.testing.assert_array_equal(w, [-2j, 3 - 1j, 0.5 - 0.1j, -3 - 1j, -0.5 - 0.1j])
 
 
+@pytest.mark.slow
 def test_window_beside_many_overdamped_modes():
     """Frictionless N = 400, contact damping 0.08 ms: 2285 of the 2400 eigenvalues lie
     on the imaginary axis, 1276 of them beside the window's left edge. The dense path's
