@@ -31,7 +31,7 @@ from ._mpi import petsc_comm
 from ._petsc import PETSc, SLEPc
 from .errors import ConvergenceError, InputError
 
-__all__ = ["QuadraticEigenproblem"]
+__all__ = ["QuadraticEigenproblem", "as_problem"]
 
 log = logging.getLogger(__name__)
 
@@ -449,3 +449,21 @@ def _land():
 def _lor():
     from mpi4py import MPI
     return MPI.LOR
+
+
+def as_problem(problem, comm=None) -> QuadraticEigenproblem:
+    """A QuadraticEigenproblem from one or from a LinearModel; ``comm`` must match. Collective."""
+    if not isinstance(problem, QuadraticEigenproblem):
+        if hasattr(problem, "K") and hasattr(problem, "M") and hasattr(problem, "frequency_unit"):
+            problem = QuadraticEigenproblem.from_model(problem)
+        else:
+            raise InputError("problem must be a QuadraticEigenproblem or a LinearModel, "
+                             f"got {type(problem).__name__}")
+    if comm is not None:
+        from mpi4py import MPI
+
+        from ._mpi import mpi_comm
+        if MPI.Comm.Compare(mpi_comm(problem.comm), mpi_comm(comm)) not in (MPI.IDENT,
+                                                                          MPI.CONGRUENT):
+            raise InputError("comm differs from the communicator of the problem's matrices")
+    return problem

@@ -97,4 +97,4 @@ class DenseSolver(ModeSolver):
     def pairs(self, request, *, tol):
         """All 2n eigenpairs, whatever the request (finalize selects)."""
         omega, X = dense_modes(self.problem, vectors=True)
-        return Pairs(omega, X, "dense", {})
+        return Pairs(omega, X, "dense", {}, complete=True)

@@ -15,7 +15,9 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..errors import ConvergenceError, InputError
-from .finalize import as_problem, finalize
+from ..problem import as_problem
+from ._checks import choice, flag, frequencies, positive_int, tolerance
+from .finalize import finalize
 from .requests import All, Pairs, Starts
 from .strategy import ModeSolver
 
@@ -119,7 +121,12 @@ def determinant_zeros(problem, starts, *, tol=1e-10, max_it=500, deflate=True,
     Collective on problem.comm (computed redundantly on every rank).
     """
     problem = as_problem(problem)
-    points = tuple(np.atleast_1d(np.asarray(starts, dtype=complex)) / problem.frequency_unit)
+    points = tuple(frequencies("starts", starts) / problem.frequency_unit)
+    max_it = positive_int("max_it", max_it)
+    tolerance(tol)
+    flag("vectors", vectors)
+    flag("deflate", deflate)
+    choice("on_inaccurate", on_inaccurate, ("raise", "flag"))
     with DeterminantSolver(problem, max_it=max_it, deflate=deflate) as solver:
         found = solver.pairs(Starts(points), tol=tol)
     return finalize(problem, found, All(), tol=tol, vectors=vectors,

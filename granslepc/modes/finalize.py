@@ -9,6 +9,8 @@ into a :class:`~granslepc.modes.modeset.ModeSet`:
    e.g. by two shifts), keeping as many vectors as a multiple eigenvalue's
    eigenspace has;
 3. keep what the request asked for (``request.select``);
+3b. list each zero mode once, with omega = 0 and a null vector of K
+   (:mod:`granslepc.modes.zeros`);
 4. refine every pair whose backward error misses :func:`accepted_error` (or
    whose bound ``kappa eta`` misses tol) by Newton steps, then raise
    :class:`AccuracyError` or flag what still misses it.
@@ -22,19 +24,17 @@ import logging
 
 import numpy as np
 
-from ..errors import AccuracyError, InputError
-from ..problem import QuadraticEigenproblem
+from ..errors import AccuracyError
+from ..problem import as_problem
 from .modeset import AXIS_TOL, ModeSet
 from .refine import refine_pairs
+from .zeros import ZERO_TOL, zero_scale, zeros_once
 
 __all__ = ["accepted_error", "as_problem", "to_half", "full_set", "merge_duplicates",
-           "finalize", "ZERO_TOL"]
+           "fold", "finalize", "ZERO_TOL"]
 
 log = logging.getLogger(__name__)
 
-#: |omega| <= ZERO_TOL sqrt(||K||/||M||) counts as a zero mode. A double zero
-#: (K x = B x = 0, a Jordan block) is computed to ~sqrt(eps) relative.
-ZERO_TOL = 1e-6
 _EPS = np.finfo(float).eps
 
 
@@ -45,24 +45,6 @@ def accepted_error(tol: float) -> float:
     for condition numbers up to 100; never below what roundoff allows.
     """
     return max(tol / 100.0, 64 * _EPS)
-
-
-def as_problem(problem, comm=None) -> QuadraticEigenproblem:
-    """A QuadraticEigenproblem from one or from a LinearModel; ``comm`` must match. Collective."""
-    if not isinstance(problem, QuadraticEigenproblem):
-        if hasattr(problem, "K") and hasattr(problem, "M") and hasattr(problem, "frequency_unit"):
-            problem = QuadraticEigenproblem.from_model(problem)
-        else:
-            raise InputError("problem must be a QuadraticEigenproblem or a LinearModel, "
-                             f"got {type(problem).__name__}")
-    if comm is not None:
-        from mpi4py import MPI
-
-        from .._mpi import mpi_comm
-        if MPI.Comm.Compare(mpi_comm(problem.comm), mpi_comm(comm)) not in (MPI.IDENT,
-                                                                          MPI.CONGRUENT):
-            raise InputError("comm differs from the communicator of the problem's matrices")
-    return problem
 
 
 def to_half(omega, X):
@@ -128,6 +110,30 @@ def merge_duplicates(problem, omega, X, tol):
     return omega[keep], X[:, keep]
 
 
+def fold(problem, pairs, tol, half=True):
+    """``(omega, X)``: each eigenvalue once, with its multiplicity, zero modes once each.
+
+    A complete set (``pairs.complete``: every eigenvalue listed once, both halves,
+    as LAPACK gives them) keeps the modes with Re omega > 0 and those on the
+    imaginary axis, with no merging, so a multiple eigenvalue keeps every copy.
+    Other sets are folded (:func:`to_half`) and merged (:func:`merge_duplicates`).
+    Then the zero modes are listed once each (:func:`granslepc.modes.zeros.zeros_once`).
+    Collective.
+    """
+    omega, X = pairs.omega, pairs.vectors
+    if pairs.complete and half:
+        w = np.asarray(omega, complex)
+        axis = np.abs(w.real) <= AXIS_TOL * np.abs(w)
+        keep = axis | (w.real > 0)
+        omega = np.where(axis, 1j * w.imag, w)[keep]
+        X = X[:, keep]
+    else:
+        if half:
+            omega, X = to_half(omega, X)
+        omega, X = merge_duplicates(problem, omega, X, tol)
+    return zeros_once(problem, omega, X)
+
+
 def finalize(problem, pairs, request, *, tol, vectors=True, on_inaccurate="raise", half=True,
              count=None, provenance=None) -> ModeSet:
     """Fold, merge, select, refine and check ``pairs`` (problem units) into a ModeSet.
@@ -151,10 +157,7 @@ def finalize(problem, pairs, request, *, tol, vectors=True, on_inaccurate="raise
 
     Collective on problem.comm.
     """
-    omega, X = pairs.omega, pairs.vectors
-    if half:
-        omega, X = to_half(omega, X)
-    omega, X = merge_duplicates(problem, omega, X, tol)
+    omega, X = fold(problem, pairs, tol, half)
     idx = request.select(omega)
     omega, X = omega[idx], X[:, idx]
     target_eta = accepted_error(tol)
@@ -171,12 +174,10 @@ def finalize(problem, pairs, request, *, tol, vectors=True, on_inaccurate="raise
     if problem.xi is not None:
         w0sq = omega**2 / (1 - 1j * problem.xi * omega)
         omega_n0 = np.sqrt(np.clip(w0sq.real, 0, None)) * problem.frequency_unit
-    nM, _, nK = problem.norms
-    scale = np.sqrt(nK / nM) if nK > 0 else 1.0
-    zero = int(np.sum(np.abs(omega) <= ZERO_TOL * scale))
+    zero = int(np.sum(omega == 0))
     if zero:
         log.info("%d zero mode(s) (|omega| <= %.1e rad/s): rattlers or floppy motions",
-                 zero, ZERO_TOL * scale * problem.frequency_unit)
+                 zero, ZERO_TOL * zero_scale(problem) * problem.frequency_unit)
     return ModeSet(omega * problem.frequency_unit, X if vectors else None, eta,
                    frequency_unit=problem.frequency_unit, omega_n0=omega_n0,
                    method=pairs.method, options=pairs.options, flagged=bad, zero_modes=zero,

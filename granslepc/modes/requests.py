@@ -80,9 +80,13 @@ class Pairs:
         "pep:<type>", "dense", "statespace", "determinant", ...
     options : dict
         The solver options used (prefix included).
+    complete : bool
+        True when ``omega`` lists every eigenvalue exactly once, both mirror
+        halves (the dense path): folding then needs no merging.
     """
 
     omega: np.ndarray
     vectors: np.ndarray
     method: str
     options: dict = field(default_factory=dict)
+    complete: bool = False

@@ -30,16 +30,17 @@ raised, because no backward-stable method can do better.
 
 from __future__ import annotations
 
-import numbers
 from types import MappingProxyType
 
 import numpy as np
 
 from .._mpi import check_agree
 from ..errors import AccuracyError, InputError
+from ..problem import as_problem
+from ._checks import choice, flag, frequencies, number, positive_int, tolerance
 from .dense import DENSE_AUTO_MAX, DenseSolver
 from .determinant import DeterminantSolver
-from .finalize import as_problem, finalize, merge_duplicates, to_half
+from .finalize import finalize, fold
 from .modeset import ModeSet
 from .pep import PEPSolver
 from .requests import All, NearTarget, Pairs, Starts, Window
@@ -157,19 +158,11 @@ def _near(solver, problem, request, tol) -> Pairs:
     ask = request.nev
     for _ in range(3):
         found = solver.pairs(NearTarget(request.target, min(ask, 2 * problem.n)), tol=tol)
-        omega, X = merge_duplicates(problem, *to_half(found.omega, found.vectors), tol)
+        omega, X = fold(problem, found, tol)
         if len(omega) >= request.nev:
             break
         ask += request.nev
     return Pairs(omega, X, found.method, found.options)
-
-
-def _number(name, value, kind=numbers.Number):
-    """``value`` as a finite Python number, or InputError naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, kind) or not np.isfinite(value):
-        what = "a finite real number" if kind is numbers.Real else "a finite number"
-        raise InputError(f"{name} must be {what}, got {value!r}")
-    return complex(value) if kind is numbers.Number else float(value)
 
 
 def _request(problem, nev, target, window, starts):
@@ -183,29 +176,21 @@ def _request(problem, nev, target, window, starts):
         if isinstance(window, (str, bytes)) or np.ndim(window) != 1 or len(window) != 2:
             raise InputError(f"window must be a pair (a, b) of frequencies in rad/s, got "
                              f"{window!r}")
-        a, b = (_number(f"window[{i}]", v, numbers.Real) for i, v in enumerate(window))
+        a, b = (number(f"window[{i}]", v, real=True) for i, v in enumerate(window))
         if not 0 < a < b:
             raise InputError(f"window must be (a, b) with 0 < a < b rad/s, got {window!r}; "
                              "modes on Re omega = 0 (overdamped, zero) are not counted "
                              "by a window")
         return Window(a / fu, b / fu)
     if starts is not None:
-        pts = np.atleast_1d(np.asarray(starts))
-        if pts.ndim != 1 or pts.size == 0 or pts.dtype.kind not in "iufc" \
-                or not np.all(np.isfinite(pts)):
-            raise InputError(f"starts must be a non-empty 1-d sequence of finite frequencies "
-                             f"(rad/s), got {starts!r}")
-        return Starts(tuple(pts.astype(complex) / fu))
+        return Starts(tuple(frequencies("starts", starts) / fu))
     if nev is not None:
         if target is None:
             raise InputError("nev needs a target frequency (rad/s)")
-        if isinstance(nev, bool) or not isinstance(nev, numbers.Integral) or nev < 1:
-            raise InputError(f"nev must be a positive integer, got {nev!r}")
-        if nev > problem.n:
-            raise InputError(f"nev = {nev} exceeds the problem's n = {problem.n} modes with "
-                             "Re omega >= 0; use method='dense' for all modes")
-        t = _number("target", target) / fu
-        return NearTarget(-np.conj(t) if t.real < 0 else t, int(nev))
+        nev = positive_int("nev", nev, problem.n, ", the problem's n modes with Re omega >= 0; "
+                           "use method='dense' for all modes")
+        t = number("target", target) / fu
+        return NearTarget(-np.conj(t) if t.real < 0 else t, nev)
     if target is not None:
         raise InputError("target needs nev (the number of modes nearest the target)")
     return All()
@@ -213,12 +198,9 @@ def _request(problem, nev, target, window, starts):
 
 def _check_settings(tol, vectors, on_inaccurate, solver_parameters, window_nev, window_count):
     """InputError naming the first bad setting."""
-    if isinstance(tol, bool) or not isinstance(tol, numbers.Real) or not 0 < tol < 1:
-        raise InputError(f"tol must be a number in (0, 1), got {tol!r}")
-    if not isinstance(vectors, (bool, np.bool_)):
-        raise InputError(f"vectors must be True or False, got {vectors!r}")
-    if on_inaccurate not in ("raise", "flag"):
-        raise InputError(f"on_inaccurate must be 'raise' or 'flag', got {on_inaccurate!r}")
+    tolerance(tol)
+    flag("vectors", vectors)
+    choice("on_inaccurate", on_inaccurate, ("raise", "flag"))
     if solver_parameters is not None and not isinstance(solver_parameters, dict):
         raise InputError(f"solver_parameters must be a dict of PETSc options, got "
                          f"{type(solver_parameters).__name__}")
@@ -229,12 +211,8 @@ def _check_settings(tol, vectors, on_inaccurate, solver_parameters, window_nev, 
             if key.lstrip("-").endswith(setting):
                 raise InputError(f"solver_parameters[{key!r}]: {setting} is not a PETSc "
                                  f"option; pass {setting}= to solve_modes")
-    if isinstance(window_nev, bool) or not isinstance(window_nev, numbers.Integral) \
-            or window_nev < 1:
-        raise InputError(f"window_nev must be a positive integer, got {window_nev!r}")
-    if window_count not in WINDOW_COUNTS:
-        raise InputError(f"window_count must be one of {', '.join(WINDOW_COUNTS)}, got "
-                         f"{window_count!r}")
+    positive_int("window_nev", window_nev)
+    choice("window_count", window_count, WINDOW_COUNTS)
 
 
 def _choose(method, problem, request):

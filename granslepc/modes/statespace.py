@@ -17,9 +17,10 @@ import scipy.sparse as sp
 
 from .._petsc import PETSc, SLEPc
 from ..errors import ConvergenceError, InputError
-from ..problem import _local_csr
+from ..problem import _local_csr, as_problem
+from ._checks import choice, flag, number, positive_int, tolerance
 from ._slepc import targeted_eps
-from .finalize import as_problem, finalize
+from .finalize import finalize
 from .requests import All, NearTarget, Pairs
 from .strategy import ModeSolver
 
@@ -146,7 +147,11 @@ def solve_state_space(problem, *, nev, target, tol=1e-10, vectors=True,
     Collective on problem.comm.
     """
     problem = as_problem(problem)
-    t = complex(target) / problem.frequency_unit
+    nev = positive_int("nev", nev, 2 * problem.n, f" (nev must be in [1, 2n = {2 * problem.n}])")
+    t = number("target", target) / problem.frequency_unit
+    tolerance(tol)
+    flag("vectors", vectors)
+    choice("on_inaccurate", on_inaccurate, ("raise", "flag"))
     with StateSpaceSolver(problem, options_prefix=options_prefix,
                           solver_parameters=solver_parameters) as solver:
         found = solver.pairs(NearTarget(t, nev), tol=tol)

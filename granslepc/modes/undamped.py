@@ -14,13 +14,16 @@ damped modes, not on the real axis above it, converges in a few restarts).
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 import scipy.linalg as sla
 
 from .._petsc import PETSc, SLEPc
 from ..errors import ConvergenceError, InputError
+from ..problem import as_problem
+from ._checks import positive_int, tolerance
 from ._slepc import targeted_eps
-from .finalize import as_problem
 from .options import OptionsManager
 from .refine import local_dense
 
@@ -42,11 +45,12 @@ def undamped_modes(problem, *, nev, target, tol=1e-10, options_prefix="gs_modes_
     Collective on problem.comm.
     """
     problem = as_problem(problem)
-    if not 1 <= nev <= problem.n:
-        raise InputError(f"nev must be in [1, n = {problem.n}], got {nev!r}")
-    t = float(target) / problem.frequency_unit
-    if not (np.isfinite(t) and t >= 0):
+    nev = positive_int("nev", nev, problem.n, f" (nev must be in [1, n = {problem.n}])")
+    if isinstance(target, bool) or not isinstance(target, numbers.Real) \
+            or not (np.isfinite(target) and target >= 0):
         raise InputError(f"target must be a frequency >= 0 rad/s, got {target!r}")
+    tolerance(tol)
+    t = float(target) / problem.frequency_unit
     manager = OptionsManager(solver_parameters, options_prefix)
     nM, _, nK = problem.norms
     # SLEPc ranks by |omega^2 - t^2|, which favours modes below t: ask for more pairs

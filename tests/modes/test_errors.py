@@ -6,7 +6,7 @@ import scipy.sparse as sp
 from mode_cases import problem, undamped
 
 from granslepc.errors import AccuracyError, ConvergenceError, InputError
-from granslepc.modes import solve_modes
+from granslepc.modes import accepted_error, solve_modes
 from granslepc.problem import QuadraticEigenproblem
 
 
@@ -22,8 +22,12 @@ def chain_with_free_end(n=30):
 def test_zero_modes_detected_and_target_at_zero():
     p = chain_with_free_end()
     ms = solve_modes(p, method="dense")
-    # the double zero (a Jordan block) is computed as two values ~sqrt(eps) apart
-    assert ms.zero_modes == 2
+    # the double zero (a Jordan block, computed as two values ~sqrt(eps) apart) is one
+    # floppy motion, listed once with omega = 0 and the rigid translation as its vector
+    assert ms.zero_modes == 1 and len(ms) == p.n
+    x = ms.gather_vectors()[:, ms.omega == 0][:, 0]
+    np.testing.assert_allclose(np.abs(x), 1 / np.sqrt(p.n), rtol=1e-8)
+    assert ms.backward_error.max() <= accepted_error(1e-10)
     with pytest.raises(InputError, match="target"):
         solve_modes(p, nev=3, target=0.0, method="pep")
     # a target away from zero works and finds the zero mode among the nearest
