@@ -58,9 +58,11 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .._mpi import on_root
 from ..errors import AccuracyError, InputError
 
-__all__ = ["inertia_count", "contour_count", "overdamped_shift", "DENSE_MAX"]
+__all__ = ["inertia_count", "contour_count", "overdamped_shift", "certify_overdamped",
+           "DENSE_MAX"]
 
 #: The dense counts and certificates (LDL^T, Cholesky on rank 0) take n <= DENSE_MAX.
 DENSE_MAX = 8000
@@ -158,6 +160,15 @@ def overdamped_shift(M, B, K, *, per_decade=2, decades=10):
             continue
         return float(mu)
     return None
+
+
+def certify_overdamped(problem):
+    """:func:`overdamped_shift` of a QuadraticEigenproblem (problem units). Collective.
+
+    Rank 0 tests; its result (mu or None) or error reaches every rank.
+    """
+    M, B, K = problem.to_scipy()
+    return on_root(problem.comm, lambda: overdamped_shift(M, B, K))
 
 
 def _parity(perm: np.ndarray) -> int:

@@ -7,7 +7,13 @@ all set explicitly (SLEPc 3.18 and later read omitted arguments differently):
 - type TOAR on the omega-form ``[-K, iB, M]``, problem type GENERAL; STOAR
   runs on the real symmetric lambda-form ``[K, B, M]`` (``omega = i lambda``,
   problem type HERMITIAN), the only form in which its symmetric Lanczos applies,
-  so it needs a target on the imaginary omega axis (a real lambda shift);
+  so it needs a target on the imaginary omega axis (a real lambda shift). Its
+  Lanczos uses the indefinite pseudo-inner product of the symmetric
+  linearization, which breaks down (SLEPc reason DIVERGED_BREAKDOWN, e.g. on the
+  cloud of damped modes of the N = 400 frictional packing) unless the problem
+  is hyperbolic, every mode overdamped (Campos and Roman 2016): STOAR is
+  accepted only with a certificate of that (``counting.overdamped_shift``,
+  dense, n <= counting.DENSE_MAX) and refused up front otherwise;
 - QARNOLDI without scaling (SLEPc 3.18 mis-scales its target otherwise);
 - ST sinvert at the target, KSP preonly + LU by MUMPS (serial and parallel,
   see DEFAULT_LU); JD gets ST precond with the same LU as preconditioner;
@@ -34,6 +40,7 @@ import numpy as np
 
 from .._petsc import PETSc, SLEPc
 from ..errors import ConvergenceError, InputError
+from . import counting
 from ._slepc import DEFAULT_LU, direct_st
 from .finalize import accepted_error
 from .requests import NearTarget, Pairs
@@ -86,6 +93,12 @@ class PEPSolver(ModeSolver):
         omega, X = self.solve(complex(request.target), nev, tol=accepted_error(tol))
         return Pairs(omega, X, f"pep:{self.pep_type}", dict(self.last_options))
 
+    def _hyperbolic(self) -> bool:
+        """Whether every mode is certified overdamped (computed once per problem). Collective."""
+        if getattr(self, "_certified", (None, None))[0] is not self.problem:
+            self._certified = (self.problem, counting.certify_overdamped(self.problem) is not None)
+        return self._certified[1]
+
     def set_problem(self, problem):
         """Use new operators (same size and layout) in the next solve."""
         if problem.n != self.problem.n:
@@ -112,6 +125,13 @@ class PEPSolver(ModeSolver):
                 "pep_type stoar works on the real symmetric lambda-form (omega = i lambda) "
                 "and needs a real shift lambda, i.e. a target on the imaginary omega axis "
                 f"(overdamped modes); got target {target:.6g}. Use toar for other targets")
+        if lam_form and not self._hyperbolic():
+            raise InputError(
+                "pep_type stoar needs a hyperbolic problem (every mode overdamped): its "
+                "Lanczos uses the indefinite inner product of the symmetric linearization, "
+                "which breaks down on underdamped modes, and no certificate mu with "
+                "mu^2 M + mu B + K negative definite was found (counting.overdamped_shift, "
+                f"n <= {counting.DENSE_MAX}); use toar")
         if self.pep is None:
             self.pep = SLEPc.PEP().create(comm)
             self.pep.setOptionsPrefix(self.options.prefix)

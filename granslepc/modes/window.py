@@ -67,12 +67,6 @@ def count_window(problem, window: Window, how: str, known=None) -> WindowCount |
     return WindowCount(method=how, count=on_root(problem.comm, work))
 
 
-def overdamped_shift(problem):
-    """The shift mu (problem units) proving every mode overdamped, or None. Collective."""
-    M, B, K = problem.to_scipy()
-    return on_root(problem.comm, lambda: counting.overdamped_shift(M, B, K))
-
-
 class _Check:
     """Counts of one window solve; the overdamped certificate is computed at most once."""
 
@@ -86,7 +80,7 @@ class _Check:
         where = f"the window [{w.a * fu:.6g}, {w.b * fu:.6g}] rad/s"
         if len(ms) == 0 and self.how != "none":
             if self._certificate is None:
-                self._certificate = (overdamped_shift(self.problem),)
+                self._certificate = (counting.certify_overdamped(self.problem),)
             mu = self._certificate[0]
             if mu is not None:
                 raise InputError(

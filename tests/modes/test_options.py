@@ -29,9 +29,14 @@ def test_every_pep_type(pep_type):
     p = problem(14, "stick", "contact", 1e-7)
     w0 = undamped(14, "stick")
     fu = p.frequency_unit
-    # stoar runs on the real symmetric lambda-form: its shift lambda = -i omega must be
-    # real, so its target is on the imaginary omega axis
-    target = -0.3j * fu if pep_type == "stoar" else 0.5 * (w0[20] + w0[21]) * fu
+    target = 0.5 * (w0[20] + w0[21]) * fu
+    if pep_type == "stoar":
+        # stoar runs on the real symmetric lambda-form: its shift lambda = -i omega must
+        # be real, so its target is on the imaginary omega axis, and its Lanczos needs a
+        # hyperbolic problem: every mode overdamped (the lowest at 1.5 xi_c)
+        p = problem(14, "stick", "proportional",
+                    1.5 * 2 / w0[0] * problem(14, "stick").model.time_unit)
+        target = -0.3j * fu
     nev = 4 if pep_type == "jd" else 8
     dense = solve_modes(p, method="dense")
     ms = solve_modes(p, nev=nev, target=target, method="pep",
@@ -44,8 +49,13 @@ def test_every_pep_type(pep_type):
     assert ms.backward_error.max() <= 1e-12
 
 
-def test_stoar_needs_an_imaginary_target():
+def test_stoar_needs_an_imaginary_target_and_a_hyperbolic_problem():
     p = problem(14, "stick", "contact", 1e-7)
     with pytest.raises(InputError, match="stoar"):
         solve_modes(p, nev=4, target=p.frequency_unit, method="pep",
+                    solver_parameters={"pep_type": "stoar"})
+    # underdamped modes: refused up front (its pseudo-Lanczos breaks down on them, as on
+    # the N = 400 frictional cloud of damped modes), not left to fail in SLEPc
+    with pytest.raises(InputError, match="stoar needs a hyperbolic problem"):
+        solve_modes(p, nev=4, target=-0.3j * p.frequency_unit, method="pep",
                     solver_parameters={"pep_type": "stoar"})
