@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._mpi import on_every_rank, on_root, petsc_comm
+from ._mpi import check_agree, on_every_rank, on_root, petsc_comm
 from ._petsc import PETSc
 from .assembly import (
     assemble_rows,
@@ -231,8 +231,15 @@ class LinearModel:
         Notes
         -----
         Collective on comm. Every rank builds the (numpy) contact network,
-        then assembles only the rows of its own grains.
+        then assembles only the rows of its own grains. The arguments (the
+        packing included) must be equal on every rank: a mismatch raises
+        InputError on all of them.
         """
+        check_agree(comm, "LinearModel.from_packing", friction=friction, damping=damping,
+                    prestress=prestress, rattlers=rattlers, regularization=regularization,
+                    mechanisms=mechanisms, grains=grains,
+                    packing=[getattr(packing, f, None) for f in
+                             ("positions", "radii", "fixed", "box", "periodic", "gravity")])
         friction = normalize_friction(friction)
         damping = Damping() if damping is None else damping
         if not isinstance(damping, Damping):

@@ -27,7 +27,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from ._mpi import petsc_comm
+from ._mpi import check_agree, petsc_comm
 from ._petsc import PETSc, SLEPc
 from .errors import ConvergenceError, InputError
 
@@ -75,6 +75,22 @@ def _to_petsc(name, A, comm, n_expected=None):
                                      loc.data.astype(PETSc.ScalarType)))
     mat.assemble()
     return mat
+
+
+def _fingerprint_input(A):
+    """What must agree across ranks of a from_matrices input (its entries, numpy/scipy).
+
+    A PETSc Mat is distributed: only its type is compared.
+    """
+    if A is None or isinstance(A, PETSc.Mat):
+        return type(A).__name__
+    if sp.issparse(A):
+        A = sp.csr_matrix(A)
+        return [A.shape, A.indptr, A.indices, A.data]
+    try:
+        return np.asarray(A)
+    except Exception:
+        return repr(A)
 
 
 def _local_csr(A: PETSc.Mat) -> sp.csr_matrix:
@@ -192,12 +208,17 @@ class QuadraticEigenproblem:
         ------
         InputError
             Shapes, symmetry, non-finite or complex entries, M not positive
-            definite, or a declared xi that does not hold.
+            definite, a declared xi that does not hold, or arguments that differ
+            between ranks.
 
         Collective on comm.
         """
         comm = petsc_comm(comm)
-        if not np.isfinite(frequency_unit) or frequency_unit <= 0:
+        check_agree(comm, "QuadraticEigenproblem.from_matrices", frequency_unit=frequency_unit,
+                    xi=xi, **{name: _fingerprint_input(A) for name, A in
+                              (("M", M), ("B", B), ("K", K))})
+        if isinstance(frequency_unit, bool) or not isinstance(frequency_unit, (int, float)) \
+                or not np.isfinite(frequency_unit) or frequency_unit <= 0:
             raise InputError(f"frequency_unit must be a positive number, got {frequency_unit!r}")
         Mp = _to_petsc("M", M, comm)
         n = Mp.getSize()[0]
@@ -213,6 +234,8 @@ class QuadraticEigenproblem:
         prob._validate()
         c = prob._proportionality()
         if xi is not None:
+            if isinstance(xi, bool) or not isinstance(xi, (int, float)) or not np.isfinite(xi):
+                raise InputError(f"xi must be a finite number (problem time units), got {xi!r}")
             if c is None or abs(c - xi) > 64 * _EPS * max(abs(xi), abs(c)):
                 raise InputError(f"B is not xi*K for the declared xi = {xi!r}")
             prob.xi = float(xi)

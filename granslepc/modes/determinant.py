@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
+from .._mpi import check_agree
 from ..errors import ConvergenceError, InputError
 from ..problem import as_problem
 from ._checks import choice, flag, frequencies, positive_int, tolerance
@@ -120,6 +121,9 @@ def determinant_zeros(problem, starts, *, tol=1e-10, max_it=500, deflate=True,
 
     Collective on problem.comm (computed redundantly on every rank).
     """
+    check_agree(getattr(problem, "comm", None), "determinant_zeros",
+                starts=starts, tol=tol, max_it=max_it, deflate=deflate, vectors=vectors,
+                on_inaccurate=on_inaccurate)
     problem = as_problem(problem)
     points = tuple(frequencies("starts", starts) / problem.frequency_unit)
     max_it = positive_int("max_it", max_it)

@@ -15,6 +15,7 @@ from dataclasses import replace
 import numpy as np
 import scipy.sparse as sp
 
+from .._mpi import check_agree
 from .._petsc import PETSc, SLEPc
 from ..errors import ConvergenceError, InputError
 from ..problem import _local_csr, as_problem
@@ -146,6 +147,9 @@ def solve_state_space(problem, *, nev, target, tol=1e-10, vectors=True,
 
     Collective on problem.comm.
     """
+    check_agree(getattr(problem, "comm", None), "solve_state_space",
+                nev=nev, target=target, tol=tol, vectors=vectors, options_prefix=options_prefix,
+                solver_parameters=solver_parameters, on_inaccurate=on_inaccurate)
     problem = as_problem(problem)
     nev = positive_int("nev", nev, 2 * problem.n, f" (nev must be in [1, 2n = {2 * problem.n}])")
     t = number("target", target) / problem.frequency_unit

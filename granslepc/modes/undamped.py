@@ -19,6 +19,7 @@ import numbers
 import numpy as np
 import scipy.linalg as sla
 
+from .._mpi import check_agree
 from .._petsc import PETSc, SLEPc
 from ..errors import ConvergenceError, InputError
 from ..problem import as_problem
@@ -44,6 +45,9 @@ def undamped_modes(problem, *, nev, target, tol=1e-10, options_prefix="gs_modes_
 
     Collective on problem.comm.
     """
+    check_agree(getattr(problem, "comm", None), "undamped_modes",
+                nev=nev, target=target, tol=tol, options_prefix=options_prefix,
+                solver_parameters=solver_parameters)
     problem = as_problem(problem)
     nev = positive_int("nev", nev, problem.n, f" (nev must be in [1, n = {problem.n}])")
     if isinstance(target, bool) or not isinstance(target, numbers.Real) \

@@ -67,3 +67,36 @@ def test_parallel_undamped_modes_and_overdamped_window(comm):
     over = problem(14, "stick", "proportional", 1.5 * 2 / w0[0] * p.model.time_unit)
     with pytest.raises(InputError, match="every mode is overdamped"):
         solve_modes(over, window=(0.1 * w0[0] * fu, 0.2 * w0[0] * fu), method="pep")
+
+
+@pytest.mark.mpi
+def test_arguments_that_differ_between_ranks_raise_on_every_rank(comm):
+    """A mismatch (nev on one rank, method on another) is an InputError on every rank,
+    never a hang; on one rank nothing can differ and the same calls run."""
+    import scipy.sparse as sp
+    from mode_cases import packing
+
+    from granslepc.model import LinearModel
+    from granslepc.problem import QuadraticEigenproblem
+
+    p = problem(14, "stick", "contact", 1e-7)
+    target = undamped(14, "stick")[30] * 1.001 * p.frequency_unit
+    calls = [
+        ("nev = 3 on rank 0 but 4",
+         lambda: solve_modes(p, nev=3 + comm.rank, target=target, method="pep")),
+        ("method = 'pep' on rank 0 but 'dense'",
+         lambda: solve_modes(p, nev=3, target=target, method=("pep", "dense")[comm.rank % 2])),
+        ("friction = 'slip' on rank 0 but 'stick'",
+         lambda: LinearModel.from_packing(packing(14), friction=("slip", "stick")[comm.rank % 2])),
+        ("frequency_unit = 1.0 on rank 0 but 2.0",
+         lambda: QuadraticEigenproblem.from_matrices(sp.eye(6), None, sp.eye(6),
+                                                     frequency_unit=1.0 + comm.rank)),
+        ("K = ", lambda: QuadraticEigenproblem.from_matrices(
+            sp.eye(6), None, (1.0 + comm.rank) * sp.eye(6))),
+    ]
+    for words, call in calls:
+        if comm.size == 1:
+            call()
+        else:
+            with pytest.raises(InputError, match=words):
+                call()
