@@ -17,15 +17,23 @@ about it (PHYSICS.md section 7). All are pure numpy, no DEM needed.
 - :func:`rattler_packing`: a rigid fcc block with grains added that must be
   removed as rattlers (zero contacts, a two-contact bridge, a grain balanced on
   it, a floating tetrahedron), per friction model.
+
+The shipped packings (:mod:`granslepc.data`) and their problems, for the mode tests:
+:class:`Shipped` builds them (each once per instance; the test suite keeps one
+instance per session, ``tests/conftest.py``), and the exact references:
+:func:`exact_proportional` (PHYSICS.md 5), :func:`reference_error` (of dense
+eigh frequencies) and :func:`match` (one-to-one nearest roots).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import MappingProxyType
 
 import numpy as np
 
+from .data import DIRECTORY
 from .grains import Grains
 from .packing import Packing
 
@@ -35,7 +43,12 @@ DEFAULT_GRAINS = Grains()
 __all__ = ["Case", "DEFAULT_GRAINS", "hertz_overlap", "tangent_stiffness", "chain_frequencies",
            "chain_effective_mass",
            "grain_on_wall", "column_lattice", "synthetic_packing", "rattler_packing",
-           "pair_through_two_images"]
+           "pair_through_two_images", "Shipped", "DATA", "EPS", "match", "exact_proportional",
+           "reference_error"]
+
+#: The shipped packings (granslepc/data/packing_N14.h5, packing_N400.h5).
+DATA = DIRECTORY
+EPS = np.finfo(float).eps
 
 
 @dataclass(frozen=True, eq=False)
@@ -262,3 +275,85 @@ def pair_through_two_images(grains=DEFAULT_GRAINS, gap=2e-6) -> Case:
                       fixed=[False, False], box=[L, L, 4 * R], gravity=[0.0, 0.0, 0.0],
                       grains=grains, metadata={"case": "pair_through_two_images"})
     return Case(packing, {"n_contacts": 2, "overlap": gap / 2})
+
+
+class Shipped:
+    """The shipped packings, their linear models and problems, each built once per instance.
+
+    ``packing(n)``, ``model(n, friction)`` (contact damping, xi = 0; no grain of the
+    shipped packings is a rattler, checked), ``problem(n, friction, damping, xi)``
+    (xi in s) and ``undamped(n, friction)`` (every omega_n0 in problem units,
+    ascending, from a dense eigh of (K, M)). Collective on COMM_WORLD.
+    """
+
+    def __init__(self, data=DATA):
+        self._data = Path(data)
+        self._store = {}
+
+    def _once(self, key, build):
+        if key not in self._store:
+            self._store[key] = build()
+        return self._store[key]
+
+    def packing(self, n):
+        """The shipped packing of n grains."""
+        path = self._data / f"packing_N{n}.h5"
+        if not path.exists():
+            raise FileNotFoundError(f"{path} is not shipped")
+        return self._once(("packing", n), lambda: Packing.load(str(path)))
+
+    def model(self, n, friction):
+        """Its linear model (contact damping, xi = 0)."""
+        from .model import Damping, LinearModel
+
+        def build():
+            m = LinearModel.from_packing(self.packing(n), friction=friction,
+                                         damping=Damping("contact", 0.0))
+            assert m.n_grains == n, f"rattlers removed from the shipped N = {n} packing"
+            return m
+
+        return self._once(("model", n, friction), build)
+
+    def problem(self, n, friction, damping="contact", xi=0.0):
+        """QuadraticEigenproblem of a shipped packing with damping (xi in s)."""
+        from .model import Damping
+        from .problem import QuadraticEigenproblem
+        m = self.model(n, friction).with_damping(Damping(damping, xi))
+        return QuadraticEigenproblem.from_model(m)
+
+    def undamped(self, n, friction):
+        """omega_n0 (problem units), ascending, from a dense eigh of (K, M)."""
+        return self._once(("undamped", n, friction),
+                          lambda: self.problem(n, friction).undamped_frequencies())
+
+
+def match(found, exact):
+    """Index of the nearest found eigenvalue for each exact one; asserts one-to-one."""
+    found, exact = np.asarray(found), np.asarray(exact)
+    assert len(found) == len(exact), (len(found), len(exact))
+    d = np.abs(exact[:, None] - found[None, :])
+    idx = np.argmin(d, axis=1)
+    assert len(np.unique(idx)) == len(idx), "two exact roots matched the same computed one"
+    return idx
+
+
+def exact_proportional(w0, xi):
+    """PHYSICS.md 5: both roots of omega^2 + i xi w0^2 omega - w0^2 = 0 per w0 (problem units)."""
+    w0 = np.asarray(w0, float)
+    disc = 1 - (xi * w0 / 2) ** 2
+    under = disc >= 0
+    plus = np.where(under, -1j * xi * w0**2 / 2 + w0 * np.sqrt(np.abs(disc)),
+                    -1j * (xi * w0**2 / 2 - w0 * np.sqrt(np.abs(disc))))
+    minus = np.where(under, -1j * xi * w0**2 / 2 - w0 * np.sqrt(np.abs(disc)),
+                     -1j * (xi * w0**2 / 2 + w0 * np.sqrt(np.abs(disc))))
+    return plus, minus
+
+
+def reference_error(w0):
+    """Relative error of omega_n0 from eigh.
+
+    The absolute error of w0^2 ~ n eps ||K|| / m gives
+    |d w0| / w0 <= n eps (w0_max / w0)^2 / 2 (with a factor 4 of margin).
+    """
+    w0 = np.asarray(w0, float)
+    return 2 * len(w0) * EPS * (w0.max() / w0) ** 2

@@ -5,6 +5,9 @@
 - The suite runs serially and under ``mpiexec -n 2``; in a parallel run only
   tests marked ``mpi`` are collected, and every test ends with a barrier so a
   rank that fails cannot leave the other waiting in the next test.
+- Factories of cases with known answers live in :mod:`granslepc.testing`
+  (shared with the benchmarks); ``shipped`` is its :class:`Shipped`, one per
+  session.
 """
 
 import os
@@ -37,6 +40,13 @@ def pytest_runtest_makereport(item, call):
 def _mpi_barrier():
     yield
     MPI.COMM_WORLD.Barrier()
+
+
+@pytest.fixture(scope="session")
+def shipped():
+    """The shipped packings, models, problems and undamped references, built once a session."""
+    from granslepc.testing import Shipped
+    return Shipped()
 
 
 @pytest.fixture

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from mode_cases import problem
 
 from granslepc.errors import InputError
 from granslepc.modes import determinant_zeros, solve_modes, solve_state_space, undamped_modes
@@ -47,8 +46,8 @@ SOLVE_MODES = [  # (keyword arguments, words the message must contain)
 
 
 @pytest.mark.parametrize("kwargs, words", SOLVE_MODES)
-def test_solve_modes_names_the_bad_argument(kwargs, words):
-    p = problem(14, "slip", "contact", 1e-7)
+def test_solve_modes_names_the_bad_argument(shipped, kwargs, words):
+    p = shipped.problem(14, "slip", "contact", 1e-7)
     with pytest.raises(InputError, match=words):
         solve_modes(p, **kwargs)
 
@@ -58,8 +57,8 @@ def test_problem_argument():
         solve_modes(np.eye(3))
 
 
-def test_siblings_name_the_bad_argument():
-    p = problem(14, "slip", "contact", 1e-7)
+def test_siblings_name_the_bad_argument(shipped):
+    p = shipped.problem(14, "slip", "contact", 1e-7)
     for call, words in [
         (lambda: solve_state_space(p, nev="x", target=1.0), "nev must be a positive integer"),
         (lambda: solve_state_space(p, nev=4, target=NAN), "target must be a finite number"),

@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
-from mode_cases import match, problem, undamped
 
 from granslepc.modes import determinant_zeros, solve_modes, solve_state_space
+from granslepc.testing import match
 
 # Each method returns pairs with backward error eta <= 1e-12 and condition numbers
 # kappa <= ~1e2 here, so each eigenvalue has relative error <= kappa eta ~ 1e-10;
@@ -12,24 +12,24 @@ from granslepc.modes import determinant_zeros, solve_modes, solve_state_space
 AGREE = 1e-9
 
 
-def contact_problem(friction):
-    w0 = undamped(14, friction)
-    base = problem(14, friction)
+def contact_problem(shipped, friction):
+    w0 = shipped.undamped(14, friction)
+    base = shipped.problem(14, friction)
     xi = 0.5 * 2 / w0[-1] * base.model.time_unit  # half the top mode's xi_c (in s)
-    return problem(14, friction, "contact", xi)
+    return shipped.problem(14, friction, "contact", xi)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("friction, n_eig", [("slip", 84), ("stick", 168)])
-def test_four_methods_agree(friction, n_eig):
-    p = contact_problem(friction)
+def test_four_methods_agree(shipped, friction, n_eig):
+    p = contact_problem(shipped, friction)
     assert p.xi is None and 2 * p.n == n_eig
     dense = solve_modes(p, method="dense").full()
     assert len(dense) == n_eig
     w = dense.omega
     pep = solve_modes(p, nev=p.n, target=np.median(np.abs(w)), method="pep").full()
     ss = solve_state_space(p, nev=2 * p.n, target=np.median(np.abs(w)))
-    w0 = undamped(14, friction) * p.frequency_unit
+    w0 = shipped.undamped(14, friction) * p.frequency_unit
     det = determinant_zeros(p, np.concatenate([w0, -w0]))
     for other in (pep, ss, det):
         idx = match(other.omega, w)
@@ -42,8 +42,8 @@ def test_four_methods_agree(friction, n_eig):
     np.testing.assert_allclose(np.sort_complex(-np.conj(w)), np.sort_complex(w), rtol=1e-12)
 
 
-def test_vectors_and_half():
-    p = contact_problem("stick")
+def test_vectors_and_half(shipped):
+    p = contact_problem(shipped, "stick")
     ms = solve_modes(p, method="dense")
     assert len(ms) == p.n and np.all(ms.omega.real >= 0)
     assert np.all(np.diff(ms.omega.real) >= 0)

@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 import scipy.sparse as sp
-from mode_cases import problem, undamped
 
 from granslepc.errors import AccuracyError, ConvergenceError, InputError
 from granslepc.modes import accepted_error, solve_modes
@@ -35,8 +34,8 @@ def test_zero_modes_detected_and_target_at_zero():
     assert near.zero_modes >= 1
 
 
-def test_bad_requests():
-    p = problem(14, "stick", "contact", 1e-7)
+def test_bad_requests(shipped):
+    p = shipped.problem(14, "stick", "contact", 1e-7)
     fu = p.frequency_unit
     with pytest.raises(InputError, match="nev"):
         solve_modes(p, nev=p.n + 1, target=fu)
@@ -48,25 +47,25 @@ def test_bad_requests():
         solve_modes(p, window=(0.0, fu))
     with pytest.raises(InputError, match="method"):
         solve_modes(p, method="arpack")
-    top = undamped(14, "stick")[-1] * fu
+    top = shipped.undamped(14, "stick")[-1] * fu
     with pytest.raises(InputError, match="holds no mode"):
         solve_modes(p, window=(2 * top, 3 * top), method="pep")
     with pytest.raises(InputError, match="holds no mode"):
         solve_modes(p, window=(2 * top, 3 * top), method="dense")
 
 
-def test_non_convergence_names_the_option():
-    w0 = undamped(400, "slip")
-    p = problem(400, "slip", "contact", 1e-7)
+def test_non_convergence_names_the_option(shipped):
+    w0 = shipped.undamped(400, "slip")
+    p = shipped.problem(400, "slip", "contact", 1e-7)
     with pytest.raises(ConvergenceError, match="pep_max_it"):
         solve_modes(p, nev=200, target=w0[500] * p.frequency_unit, method="pep",
                     solver_parameters={"pep_max_it": 1, "pep_ncv": 210})
 
 
-def test_inaccurate_pairs_raise_or_are_flagged(monkeypatch):
+def test_inaccurate_pairs_raise_or_are_flagged(shipped, monkeypatch):
     """A pair whose backward error cannot be met raises, or is flagged on request."""
     from granslepc.modes import finalize as finalize_mod
-    p = problem(14, "stick", "contact", 1e-7)
+    p = shipped.problem(14, "stick", "contact", 1e-7)
     monkeypatch.setattr(finalize_mod, "accepted_error", lambda tol: 1e-300)
     with pytest.raises(AccuracyError, match="backward error"):
         solve_modes(p, method="dense")

@@ -4,15 +4,14 @@ import json
 
 import numpy as np
 import pytest
-from mode_cases import problem, undamped
 
 from granslepc.modes import ModeSet, WindowCount, solve_modes
 
 
-def test_frozen_and_plain_round_trip():
-    p = problem(14, "stick", "proportional", 1e-7)
+def test_frozen_and_plain_round_trip(shipped):
+    p = shipped.problem(14, "stick", "proportional", 1e-7)
     fu = p.frequency_unit
-    w0 = undamped(14, "stick")
+    w0 = shipped.undamped(14, "stick")
     ms = solve_modes(p, window=(w0[10] * 1.0001 * fu, w0[20] * 0.9999 * fu), method="dense")
     with pytest.raises(AttributeError, match="read-only"):
         ms.count = None
@@ -35,9 +34,9 @@ def test_frozen_and_plain_round_trip():
     assert ModeSet.from_arrays(ms.to_arrays(vectors=False)) != ms  # vectors differ
 
 
-def test_auto_records_what_it_chose():
-    p = problem(14, "slip", "contact", 1e-7)
-    ms = solve_modes(p, nev=3, target=undamped(14, "slip")[20] * p.frequency_unit)
+def test_auto_records_what_it_chose(shipped):
+    p = shipped.problem(14, "slip", "contact", 1e-7)
+    ms = solve_modes(p, nev=3, target=shipped.undamped(14, "slip")[20] * p.frequency_unit)
     prov = json.loads(ms.provenance)
     assert prov["asked"]["method"] == "auto" and prov["asked"]["nev"] == 3
     assert prov["chosen"]["strategy"] == "dense"  # n = 42 <= DENSE_AUTO_MAX

@@ -2,20 +2,20 @@
 
 import numpy as np
 import pytest
-from mode_cases import match, problem, undamped
 
 from granslepc.errors import InputError
 from granslepc.modes import damped_estimate, solve_modes, solve_state_space, undamped_modes
+from granslepc.testing import match
 
 
 @pytest.mark.mpi
-def test_parallel_equals_serial_reference(comm):
+def test_parallel_equals_serial_reference(shipped, comm):
     """The PEP (MUMPS, distributed) and the state-space EPS agree with the dense path
     (rank 0, broadcast) to 1e-10 relative: each has kappa eta <= tol = 1e-10... and well
     below it here (kappa <= 1e2, eta <= 1e-12)."""
-    p = problem(14, "stick", "contact", 1e-7)
+    p = shipped.problem(14, "stick", "contact", 1e-7)
     assert p.comm.size == comm.size
-    w0 = undamped(14, "stick")
+    w0 = shipped.undamped(14, "stick")
     target = 0.5 * (w0[30] + w0[31]) * p.frequency_unit
     dense = solve_modes(p, method="dense")
     pep = solve_modes(p, nev=20, target=target, method="pep")
@@ -38,9 +38,9 @@ def test_parallel_equals_serial_reference(comm):
 
 
 @pytest.mark.mpi
-def test_parallel_window(comm):
-    w0 = undamped(14, "stick")
-    p = problem(14, "stick", "contact", 1e-7)
+def test_parallel_window(shipped, comm):
+    w0 = shipped.undamped(14, "stick")
+    p = shipped.problem(14, "stick", "contact", 1e-7)
     fu = p.frequency_unit
     dense = solve_modes(p, method="dense")
     a, b = 0.5 * (dense.omega.real[19] + dense.omega.real[20]), 0.5 * (
@@ -52,10 +52,10 @@ def test_parallel_window(comm):
 
 
 @pytest.mark.mpi
-def test_parallel_undamped_modes_and_overdamped_window(comm):
-    p = problem(14, "stick")
+def test_parallel_undamped_modes_and_overdamped_window(shipped, comm):
+    p = shipped.problem(14, "stick")
     fu = p.frequency_unit
-    w0 = undamped(14, "stick")
+    w0 = shipped.undamped(14, "stick")
     omega0, X = undamped_modes(p, nev=6, target=w0[40] * fu)
     ref = np.sort(w0[np.argsort(np.abs(w0 - w0[40]), kind="stable")[:6]])
     np.testing.assert_allclose(omega0 / fu, ref, rtol=1e-10)
@@ -64,30 +64,30 @@ def test_parallel_undamped_modes_and_overdamped_window(comm):
     for w in comm.allgather(omega0):
         np.testing.assert_array_equal(w, omega0)
     # every mode overdamped: every rank raises the same certified error
-    over = problem(14, "stick", "proportional", 1.5 * 2 / w0[0] * p.model.time_unit)
+    over = shipped.problem(14, "stick", "proportional", 1.5 * 2 / w0[0] * p.model.time_unit)
     with pytest.raises(InputError, match="every mode is overdamped"):
         solve_modes(over, window=(0.1 * w0[0] * fu, 0.2 * w0[0] * fu), method="pep")
 
 
 @pytest.mark.mpi
-def test_arguments_that_differ_between_ranks_raise_on_every_rank(comm):
+def test_arguments_that_differ_between_ranks_raise_on_every_rank(shipped, comm):
     """A mismatch (nev on one rank, method on another) is an InputError on every rank,
     never a hang; on one rank nothing can differ and the same calls run."""
     import scipy.sparse as sp
-    from mode_cases import packing
 
     from granslepc.model import LinearModel
     from granslepc.problem import QuadraticEigenproblem
 
-    p = problem(14, "stick", "contact", 1e-7)
-    target = undamped(14, "stick")[30] * 1.001 * p.frequency_unit
+    p = shipped.problem(14, "stick", "contact", 1e-7)
+    target = shipped.undamped(14, "stick")[30] * 1.001 * p.frequency_unit
     calls = [
         ("nev = 3 on rank 0 but 4",
          lambda: solve_modes(p, nev=3 + comm.rank, target=target, method="pep")),
         ("method = 'pep' on rank 0 but 'dense'",
          lambda: solve_modes(p, nev=3, target=target, method=("pep", "dense")[comm.rank % 2])),
         ("friction = 'slip' on rank 0 but 'stick'",
-         lambda: LinearModel.from_packing(packing(14), friction=("slip", "stick")[comm.rank % 2])),
+         lambda: LinearModel.from_packing(shipped.packing(14), friction=("slip",
+                                                                         "stick")[comm.rank % 2])),
         ("frequency_unit = 1.0 on rank 0 but 2.0",
          lambda: QuadraticEigenproblem.from_matrices(sp.eye(6), None, sp.eye(6),
                                                      frequency_unit=1.0 + comm.rank)),

@@ -3,19 +3,20 @@ every PEP type selectable."""
 
 import numpy as np
 import pytest
-from mode_cases import match, problem, undamped
 
 from granslepc._petsc import PETSc
 from granslepc.errors import InputError
 from granslepc.modes import PEP_TYPES, solve_modes
+from granslepc.testing import match
 
 
-def test_command_line_wins_and_parameters_are_removed():
-    p = problem(14, "stick", "contact", 1e-7)
+def test_command_line_wins_and_parameters_are_removed(shipped):
+    p = shipped.problem(14, "stick", "contact", 1e-7)
     opts = PETSc.Options()
     opts.setValue("gs_modes_pep_type", "qarnoldi")  # as if given on the command line
     try:
-        ms = solve_modes(p, nev=5, target=undamped(14, "stick")[20] * 1.001 * p.frequency_unit,
+        ms = solve_modes(p, nev=5, target=shipped.undamped(14,
+                                                           "stick")[20] * 1.001 * p.frequency_unit,
                          method="pep", solver_parameters={"pep_type": "toar", "pep_ncv": 40})
     finally:
         opts.delValue("gs_modes_pep_type")
@@ -25,17 +26,17 @@ def test_command_line_wins_and_parameters_are_removed():
 
 
 @pytest.mark.parametrize("pep_type", PEP_TYPES)
-def test_every_pep_type(pep_type):
-    p = problem(14, "stick", "contact", 1e-7)
-    w0 = undamped(14, "stick")
+def test_every_pep_type(shipped, pep_type):
+    p = shipped.problem(14, "stick", "contact", 1e-7)
+    w0 = shipped.undamped(14, "stick")
     fu = p.frequency_unit
     target = 0.5 * (w0[20] + w0[21]) * fu
     if pep_type == "stoar":
         # stoar runs on the real symmetric lambda-form: its shift lambda = -i omega must
         # be real, so its target is on the imaginary omega axis, and its Lanczos needs a
         # hyperbolic problem: every mode overdamped (the lowest at 1.5 xi_c)
-        p = problem(14, "stick", "proportional",
-                    1.5 * 2 / w0[0] * problem(14, "stick").model.time_unit)
+        p = shipped.problem(14, "stick", "proportional",
+                    1.5 * 2 / w0[0] * shipped.problem(14, "stick").model.time_unit)
         target = -0.3j * fu
     nev = 4 if pep_type == "jd" else 8
     dense = solve_modes(p, method="dense")
@@ -49,8 +50,8 @@ def test_every_pep_type(pep_type):
     assert ms.backward_error.max() <= 1e-12
 
 
-def test_stoar_needs_an_imaginary_target_and_a_hyperbolic_problem():
-    p = problem(14, "stick", "contact", 1e-7)
+def test_stoar_needs_an_imaginary_target_and_a_hyperbolic_problem(shipped):
+    p = shipped.problem(14, "stick", "contact", 1e-7)
     with pytest.raises(InputError, match="stoar"):
         solve_modes(p, nev=4, target=p.frequency_unit, method="pep",
                     solver_parameters={"pep_type": "stoar"})

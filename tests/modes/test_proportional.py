@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
-from mode_cases import EPS, exact_proportional, match, problem, reference_error, undamped
 
 from granslepc.modes import solve_modes
+from granslepc.testing import EPS, exact_proportional, match, reference_error
 
 RTOL = 1e-10  # the issue's requirement, relative
 
@@ -34,12 +34,13 @@ def _check(ms, w0, xi, fu, sel=None):
 
 
 @pytest.mark.parametrize("friction", ["slip", "stick"])
-def test_n14_dense_every_mode(friction):
-    w0 = undamped(14, friction)
+def test_n14_dense_every_mode(shipped, friction):
+    w0 = shipped.undamped(14, friction)
     for frac_mode in (-1, len(w0) // 2):  # all underdamped; about half overdamped
         xi_c = 2 / w0[frac_mode]
         xi_r = 0.99 * xi_c
-        p = problem(14, friction, "proportional", xi_r * problem(14, friction).model.time_unit)
+        p = shipped.problem(14, friction, "proportional", xi_r * shipped.problem(14,
+                                                                                 friction).model.time_unit)
         assert p.xi == pytest.approx(xi_r, rel=1e-14)
         ms = solve_modes(p, method="dense")
         # modes up to 0.99 xi_c of each mode, and the overdamped ones beyond 1.01 xi_c
@@ -58,12 +59,12 @@ def test_n14_dense_every_mode(friction):
         np.testing.assert_allclose(got, ref, rtol=1e-10 + 2 * reference_error(ref).max())
 
 
-def test_n14_pep_and_circle():
+def test_n14_pep_and_circle(shipped):
     friction = "stick"
-    w0 = undamped(14, friction)
+    w0 = shipped.undamped(14, friction)
     xi_r = 0.99 * 2 / w0[-1]
-    base = problem(14, friction)
-    p = problem(14, friction, "proportional", xi_r * base.model.time_unit)
+    base = shipped.problem(14, friction)
+    p = shipped.problem(14, friction, "proportional", xi_r * base.model.time_unit)
     target = np.median(w0) * p.frequency_unit
     ms = solve_modes(p, nev=20, target=target, method="pep")
     assert len(ms) == 20 and ms.method == "pep:toar"
@@ -79,10 +80,11 @@ def test_n14_pep_and_circle():
 
 
 @pytest.mark.slow
-def test_n400_frictionless_dense_every_mode():
-    w0 = undamped(400, "slip")
+def test_n400_frictionless_dense_every_mode(shipped):
+    w0 = shipped.undamped(400, "slip")
     xi_r = 0.99 * 2 / w0[-1]
-    p = problem(400, "slip", "proportional", xi_r * problem(400, "slip").model.time_unit)
+    p = shipped.problem(400, "slip", "proportional", xi_r * shipped.problem(400,
+                                                                            "slip").model.time_unit)
     ms = solve_modes(p, method="dense")
     assert len(ms) == p.n
     err, eta = _check(ms, w0, xi_r, p.frequency_unit)
@@ -93,10 +95,11 @@ def test_n400_frictionless_dense_every_mode():
 
 
 @pytest.mark.slow
-def test_n400_frictional_pep_near_target():
-    w0 = undamped(400, "stick")
+def test_n400_frictional_pep_near_target(shipped):
+    w0 = shipped.undamped(400, "stick")
     xi_r = 0.99 * 2 / w0[-1]
-    p = problem(400, "stick", "proportional", xi_r * problem(400, "stick").model.time_unit)
+    p = shipped.problem(400, "stick", "proportional", xi_r * shipped.problem(400,
+                                                                             "stick").model.time_unit)
     # a target on the curve of the modes (slightly off a root): from a real target the
     # heavily damped modes all sit at nearly the same distance and shift-invert stalls
     t0 = w0[len(w0) // 3]
@@ -118,10 +121,10 @@ def test_n400_frictional_pep_near_target():
 
 
 @pytest.mark.parametrize("xi", [0.0, 1e-20])
-def test_undamped_limit(xi):
+def test_undamped_limit(shipped, xi):
     """xi -> 0: omega = +- omega_n0 to 1e-12 (plus the reference's own error)."""
-    w0 = undamped(14, "stick")
-    p = problem(14, "stick", "contact", xi)
+    w0 = shipped.undamped(14, "stick")
+    p = shipped.problem(14, "stick", "contact", xi)
     ref = reference_error(w0)
     for ms in (solve_modes(p, method="dense"),
                # undamped: the roots are on the real axis, so aim between two

@@ -2,17 +2,17 @@
 
 import numpy as np
 import pytest
-from mode_cases import EPS, exact_proportional, problem, undamped
 
 from granslepc.errors import InputError
 from granslepc.modes import damped_estimate, solve_modes, undamped_modes
+from granslepc.testing import EPS, exact_proportional
 
 
 @pytest.mark.parametrize("n, friction", [(14, "stick"), (400, "slip")])
-def test_undamped_modes_match_dense_eigh(n, friction):
-    p = problem(n, friction)
+def test_undamped_modes_match_dense_eigh(shipped, n, friction):
+    p = shipped.problem(n, friction)
     fu = p.frequency_unit
-    w0 = undamped(n, friction)
+    w0 = shipped.undamped(n, friction)
     k = 10
     mid = len(w0) // 2
     omega0, X = undamped_modes(p, nev=k, target=w0[mid] * fu)
@@ -27,11 +27,11 @@ def test_undamped_modes_match_dense_eigh(n, friction):
 
 
 @pytest.mark.slow
-def test_damped_estimate_is_exact_for_proportional_damping():
-    w0 = undamped(400, "slip")
-    tu = problem(400, "slip").model.time_unit
+def test_damped_estimate_is_exact_for_proportional_damping(shipped):
+    w0 = shipped.undamped(400, "slip")
+    tu = shipped.problem(400, "slip").model.time_unit
     xi = 0.5 * 2 / w0[-1]  # every mode underdamped, the top one at half its xi_c
-    p = problem(400, "slip", "proportional", xi * tu)
+    p = shipped.problem(400, "slip", "proportional", xi * tu)
     fu = p.frequency_unit
     omega0, X = undamped_modes(p, nev=6, target=w0[-1] * fu)  # the top (most damped) six
     est = damped_estimate(p, X) / fu
@@ -41,9 +41,10 @@ def test_damped_estimate_is_exact_for_proportional_damping():
     np.testing.assert_allclose(est, exact, rtol=1e-10)
     # overdamped (every mode of N = 14 at 3 xi_c of its top one): the slow root,
     # on the imaginary axis
-    top = undamped(14, "stick")[-1]
+    top = shipped.undamped(14, "stick")[-1]
     xi2 = 3 * 2 / top
-    p2 = problem(14, "stick", "proportional", xi2 * problem(14, "stick").model.time_unit)
+    p2 = shipped.problem(14, "stick", "proportional", xi2 * shipped.problem(14,
+                                                                            "stick").model.time_unit)
     fu2 = p2.frequency_unit
     w, X2 = undamped_modes(p2, nev=1, target=top * fu2)
     e2 = damped_estimate(p2, X2)[0] / fu2
@@ -53,13 +54,13 @@ def test_damped_estimate_is_exact_for_proportional_damping():
 
 
 @pytest.mark.slow
-def test_damped_estimate_is_first_order_for_contact_damping():
+def test_damped_estimate_is_first_order_for_contact_damping(shipped):
     """The estimate's error shrinks with the square of the damping."""
-    w0 = undamped(400, "stick")
-    tu = problem(400, "stick").model.time_unit
+    w0 = shipped.undamped(400, "stick")
+    tu = shipped.problem(400, "stick").model.time_unit
     errors = []
     for scale in (0.02, 0.01):
-        p = problem(400, "stick", "contact", scale * 2 / w0[0] * tu)
+        p = shipped.problem(400, "stick", "contact", scale * 2 / w0[0] * tu)
         fu = p.frequency_unit
         target = w0[0] * fu
         _, X = undamped_modes(p, nev=1, target=target)
@@ -70,8 +71,8 @@ def test_damped_estimate_is_first_order_for_contact_damping():
     assert 3.0 < errors[0] / errors[1] < 5.0
 
 
-def test_undamped_bad_requests():
-    p = problem(14, "stick")
+def test_undamped_bad_requests(shipped):
+    p = shipped.problem(14, "stick")
     with pytest.raises(InputError, match="nev"):
         undamped_modes(p, nev=p.n + 1, target=1.0)
     with pytest.raises(InputError, match="target"):
@@ -79,12 +80,12 @@ def test_undamped_bad_requests():
 
 
 @pytest.mark.slow
-def test_undamped_modes_nearest_in_omega_not_omega_squared():
+def test_undamped_modes_nearest_in_omega_not_omega_squared(shipped):
     """SLEPc ranks by |omega^2 - t^2|, which favours modes below t; the result must be
     the nev nearest in omega (a case with many modes per shift, N = 400 frictionless)."""
-    p = problem(400, "slip")
+    p = shipped.problem(400, "slip")
     fu = p.frequency_unit
-    w0 = undamped(400, "slip")
+    w0 = shipped.undamped(400, "slip")
     t = w0[600] * 1.0001
     nev = 150
     omega0, _ = undamped_modes(p, nev=nev, target=t * fu)

@@ -2,17 +2,17 @@
 
 import numpy as np
 import pytest
-from mode_cases import match, problem, undamped
 
 from granslepc.errors import AccuracyError, InputError
 from granslepc.modes import counting, solve_modes
+from granslepc.testing import match
 
 
 @pytest.mark.slow
-def test_window_n400_contact_damping_matches_dense():
-    w0 = undamped(400, "slip")
-    base = problem(400, "slip")
-    p = problem(400, "slip", "contact", 0.3 * 2 / w0[-1] * base.model.time_unit)
+def test_window_n400_contact_damping_matches_dense(shipped):
+    w0 = shipped.undamped(400, "slip")
+    base = shipped.problem(400, "slip")
+    p = shipped.problem(400, "slip", "contact", 0.3 * 2 / w0[-1] * base.model.time_unit)
     fu = p.frequency_unit
     dense = solve_modes(p, method="dense")
     a, b = 0.8 * fu, 1.1 * fu
@@ -27,11 +27,11 @@ def test_window_n400_contact_damping_matches_dense():
     assert win.backward_error.max() <= 1e-12
 
 
-def test_window_proportional_inertia_count():
-    w0 = undamped(14, "stick")
-    base = problem(14, "stick")
+def test_window_proportional_inertia_count(shipped):
+    w0 = shipped.undamped(14, "stick")
+    base = shipped.problem(14, "stick")
     xi_r = 0.99 * 2 / w0[-1]
-    p = problem(14, "stick", "proportional", xi_r * base.model.time_unit)
+    p = shipped.problem(14, "stick", "proportional", xi_r * base.model.time_unit)
     fu = p.frequency_unit
     dense = solve_modes(p, method="dense")
     a, b = 0.5 * (dense.omega.real[9] + dense.omega.real[10]), 0.5 * (
@@ -51,7 +51,7 @@ def test_window_proportional_inertia_count():
 
 
 @pytest.mark.slow
-def test_overdamped_certificate_exact_for_proportional_damping():
+def test_overdamped_certificate_exact_for_proportional_damping(shipped):
     """A certificate exists iff every mode is overdamped (xi w0 > 2 for the lowest w0).
 
     With B = xi K the lowest mode's two roots on the imaginary axis are
@@ -59,10 +59,10 @@ def test_overdamped_certificate_exact_for_proportional_damping():
     in which Q(mu) < 0, so mu must lie strictly between them.
     """
     for n, friction in ((14, "stick"), (400, "slip")):
-        w0 = undamped(n, friction)
+        w0 = shipped.undamped(n, friction)
         lowest = w0[w0 > 1e-6 * w0[-1]][0]
-        tu = problem(n, friction).model.time_unit
-        over = problem(n, friction, "proportional", 1.5 * 2 / lowest * tu)
+        tu = shipped.problem(n, friction).model.time_unit
+        over = shipped.problem(n, friction, "proportional", 1.5 * 2 / lowest * tu)
         M, B, K = over.to_scipy()
         mu = counting.overdamped_shift(M, B, K)
         assert mu is not None
@@ -71,15 +71,16 @@ def test_overdamped_certificate_exact_for_proportional_damping():
         assert slow < -mu < fast
         # one mode underdamped (the lowest, at 0.99 of its critical damping): no
         # certificate can exist, since Q(mu) < 0 forces every eigenvalue onto the axis
-        under = problem(n, friction, "proportional", 0.99 * 2 / lowest * tu)
+        under = shipped.problem(n, friction, "proportional", 0.99 * 2 / lowest * tu)
         assert counting.overdamped_shift(*under.to_scipy()) is None
 
 
 @pytest.mark.slow
-def test_depth_bound_holds_for_every_mode():
+def test_depth_bound_holds_for_every_mode(shipped):
     # light damping (beta/2 binds) and heavy damping (sqrt(||K||/lambda_min(M)) binds,
     # 20x sharper; frictionless N = 400 at 0.08 ms keeps 115 modes off the axis)
-    for p in (problem(14, "stick", "contact", 2e-6), problem(400, "slip", "contact", 8e-5)):
+    for p in (shipped.problem(14, "stick", "contact", 2e-6), shipped.problem(400, "slip",
+                                                                             "contact", 8e-5)):
         dense = solve_modes(p, method="dense")
         w = dense.omega / p.frequency_unit
         assert np.sum(w.real > 0) >= 2
@@ -90,16 +91,16 @@ def test_depth_bound_holds_for_every_mode():
 
 
 @pytest.mark.slow
-def test_window_in_an_overdamped_problem_fails_fast_with_the_reason():
+def test_window_in_an_overdamped_problem_fails_fast_with_the_reason(shipped):
     # frictional N = 400 with contact damping 0.08 ms: every mode is overdamped
     # (the lowest stick omega_n0 is 3.5e4 rad/s); this window once ran for minutes
-    p = problem(400, "stick", "contact", 8e-5)
+    p = shipped.problem(400, "stick", "contact", 8e-5)
     with pytest.raises(InputError, match="every mode is overdamped"):
         solve_modes(p, window=(6e3, 7e3), method="pep")
 
 
 @pytest.mark.slow
-def test_unresolved_count_one_more_round_or_dense(monkeypatch):
+def test_unresolved_count_one_more_round_or_dense(shipped, monkeypatch):
     calls = []
     real = counting.contour_count
     fail_until = [0]
@@ -111,8 +112,9 @@ def test_unresolved_count_one_more_round_or_dense(monkeypatch):
         return real(*args, **kwargs)
 
     monkeypatch.setattr(counting, "contour_count", unresolved)
-    w0 = undamped(14, "stick")
-    p = problem(14, "stick", "contact", 0.3 * 2 / w0[-1] * problem(14, "stick").model.time_unit)
+    w0 = shipped.undamped(14, "stick")
+    p = shipped.problem(14, "stick", "contact", 0.3 * 2 / w0[-1] * shipped.problem(14,
+                                                                                   "stick").model.time_unit)
     fu = p.frequency_unit
     window = (0.2 * w0[-1] * fu, 0.4 * w0[-1] * fu)
     params = {"window_nev": 8, "window_count": "contour"}  # keyword arguments
@@ -129,8 +131,9 @@ def test_unresolved_count_one_more_round_or_dense(monkeypatch):
     # method="auto" above DENSE_AUTO_MAX: solved densely at once, and the dense path's
     # count (every eigenvalue known) resolves
     calls.clear()
-    w0 = undamped(400, "slip")
-    p = problem(400, "slip", "contact", 0.3 * 2 / w0[-1] * problem(400, "slip").model.time_unit)
+    w0 = shipped.undamped(400, "slip")
+    p = shipped.problem(400, "slip", "contact", 0.3 * 2 / w0[-1] * shipped.problem(400,
+                                                                                   "slip").model.time_unit)
     fu = p.frequency_unit
     ms = solve_modes(p, window=(0.2 * w0[-1] * fu, 0.25 * w0[-1] * fu))
     assert ms.method == "dense" and len(calls) == 2
@@ -144,12 +147,12 @@ def test_full_set_keeps_axis_modes_single():
 
 
 @pytest.mark.slow
-def test_window_beside_many_overdamped_modes():
+def test_window_beside_many_overdamped_modes(shipped):
     """Frictionless N = 400, contact damping 0.08 ms: 2285 of the 2400 eigenvalues lie
     on the imaginary axis, 1276 of them beside the window's left edge. The dense path's
     count (every eigenvalue known, each once) resolves; method='auto' gets there after
     the PEP's count could not."""
-    p = problem(400, "slip", "contact", 8e-5)
+    p = shipped.problem(400, "slip", "contact", 8e-5)
     window = (6e3, 7e3)
     dense = solve_modes(p, window=window, method="dense")
     assert dense.count["count"] == len(dense) == 2
