@@ -29,6 +29,7 @@ import scipy.sparse as sp
 
 from ._mpi import check_agree, petsc_comm
 from ._petsc import PETSc, SLEPc
+from .assembly import petsc_aij
 from .errors import ConvergenceError, InputError
 
 __all__ = ["QuadraticEigenproblem", "as_problem"]
@@ -69,12 +70,7 @@ def _to_petsc(name, A, comm, n_expected=None):
     layout.destroy()
     loc = A[r0:r1]
     loc.sort_indices()
-    mat = PETSc.Mat().createAIJ(size=((r1 - r0, n), (r1 - r0, n)), comm=comm,
-                                csr=(loc.indptr.astype(PETSc.IntType),
-                                     loc.indices.astype(PETSc.IntType),
-                                     loc.data.astype(PETSc.ScalarType)))
-    mat.assemble()
-    return mat
+    return petsc_aij(loc, n, 1, comm)
 
 
 def _fingerprint_input(A):
