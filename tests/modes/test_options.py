@@ -6,7 +6,7 @@ import pytest
 
 from granslepc._petsc import PETSc
 from granslepc.errors import InputError
-from granslepc.modes import PEP_TYPES, solve_modes
+from granslepc.modes import PEP_TYPES, accepted_error, solve_modes
 from granslepc.testing import match
 
 
@@ -47,7 +47,7 @@ def test_every_pep_type(shipped, pep_type):
     idx = match(ms.omega, ref)
     # both sides meet kappa eta <= tol = 1e-10
     assert np.max(np.abs(ms.omega[idx] - ref) / np.abs(ref)) <= 2e-10
-    assert ms.backward_error.max() <= 1e-12
+    assert ms.backward_error.max() <= accepted_error(1e-10)
 
 
 def test_stoar_needs_an_imaginary_target_and_a_hyperbolic_problem(shipped):

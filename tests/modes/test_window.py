@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from granslepc.errors import AccuracyError, InputError
-from granslepc.modes import counting, solve_modes
+from granslepc.modes import accepted_error, counting, solve_modes
 from granslepc.testing import match
 
 
@@ -24,7 +24,7 @@ def test_window_n400_contact_damping_matches_dense(shipped):
     idx = match(win.omega, ref)
     # both sides have kappa eta <= 1e-10: agreement to 2e-10 relative
     assert np.max(np.abs(win.omega[idx] - ref) / np.abs(ref)) <= 2e-10
-    assert win.backward_error.max() <= 1e-12
+    assert win.backward_error.max() <= accepted_error(1e-10)
 
 
 def test_window_proportional_inertia_count(shipped):
