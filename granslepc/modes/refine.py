@@ -15,6 +15,7 @@ from __future__ import annotations
 import logging
 
 import numpy as np
+from mpi4py import MPI
 
 from .._petsc import PETSc
 from ._slepc import DEFAULT_LU
@@ -160,9 +161,12 @@ def _refine_one(problem, ksp, j, omega, X_local, eta, kappa, max_it, good, mpi):
         if good(e, k):
             break
         y = _inverse_step(problem, ksp, w, x)
-        ny = None if y is None else np.sqrt(mpi.allreduce(np.sum(np.abs(y) ** 2)))
-        if ny is None or not np.isfinite(ny) or ny == 0:
+        # every rank must take the same branch, or one would wait in the next allreduce
+        if not mpi.allreduce(y is not None, op=MPI.LAND):
             break  # P(w) (numerically) singular: w is as good as it gets
+        ny = np.sqrt(mpi.allreduce(np.sum(np.abs(y) ** 2)))
+        if not np.isfinite(ny) or ny == 0:
+            break
         x = y / ny
     eta[j], omega[j], X_local[:, j], kappa[j] = best
 

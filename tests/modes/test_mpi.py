@@ -100,3 +100,33 @@ def test_arguments_that_differ_between_ranks_raise_on_every_rank(shipped, comm):
         else:
             with pytest.raises(InputError, match=words):
                 call()
+
+
+@pytest.mark.mpi
+def test_an_error_on_one_rank_reaches_every_rank(comm, shipped, monkeypatch):
+    """Rank 0's dense work failing, or one rank's share of the assembly failing, raises the
+    same error on every rank: none is left waiting in a collective call."""
+    from granslepc import model as model_mod
+    from granslepc.model import LinearModel
+    from granslepc.modes import dense as dense_mod
+
+    p = shipped.problem(14, "stick", "contact", 1e-7)
+
+    def broken(*args, **kwargs):
+        raise MemoryError("rank 0 ran out of memory")
+
+    monkeypatch.setattr(dense_mod, "_dense_rank0", broken)
+    with pytest.raises(MemoryError, match="rank 0 ran out"):
+        solve_modes(p, method="dense")
+    monkeypatch.undo()
+
+    real = model_mod.assemble_rows
+
+    def fails_on_last_rank(*args, **kwargs):
+        if comm.rank == comm.size - 1:
+            raise ValueError(f"assembly failed on rank {comm.rank}")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(model_mod, "assemble_rows", fails_on_last_rank)
+    with pytest.raises(ValueError, match=f"assembly failed on rank {comm.size - 1}"):
+        LinearModel.from_packing(shipped.packing(14), friction="slip")
