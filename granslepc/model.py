@@ -29,16 +29,13 @@ damping forces agree: xi k^N xdot = xi k_n deltadot since delta = 2x.
 
 from __future__ import annotations
 
-import json
 import logging
 import math
-import os
 from dataclasses import dataclass
 
 import numpy as np
 
-from ._mpi import check_agree, on_every_rank, on_root, petsc_comm
-from ._petsc import PETSc
+from ._mpi import check_agree, on_every_rank, petsc_comm
 from .assembly import (
     assemble_rows,
     contact_stiffnesses,
@@ -546,57 +543,11 @@ class LinearModel:
     def export(self, directory, format="petsc"):
         """Write M, K, B and the wall coupling to ``directory`` for other solvers.
 
-        Files: ``M``, ``K``, ``B`` (matrices), ``wall_K`` = K_mw 1_wz and
-        ``wall_B`` = B_mw 1_wz (so f_w(omega) = -(wall_K - i omega wall_B), omega
-        reduced), ``mass_weights``; extension ``.dat`` (PETSc binary, complex
-        scalars, readable by PetscBinaryRead.m / petsc4py) or ``.mtx`` (Matrix
-        Market, real, written by rank 0). ``units.json`` holds the conversion
-        factors and the conventions. Collective on comm.
+        See :func:`granslepc.io.matrices.export_model` (files, formats, units).
+        Collective on comm.
         """
-        if format not in ("petsc", "matrix-market"):
-            raise InputError(f"unknown export format {format!r}: use 'petsc' or 'matrix-market'")
-        mpi = self._comm.tompi4py()
-        # rank 0 does the file-system work; its errors are raised on every rank (no hang)
-        on_root(mpi, lambda: os.makedirs(directory, exist_ok=True))
-        wall_b = self._c_wall.copy()
-        wall_b.scale(self.xi_reduced)
-        objects = {"M": self.M, "K": self.K, "B": self.B, "wall_K": self._k_wall,
-                   "wall_B": wall_b, "mass_weights": self._mass_weights}
-        if format == "petsc":
-            for name, obj in objects.items():
-                viewer = PETSc.Viewer().createBinary(os.path.join(directory, name + ".dat"), "w",
-                                                     comm=self._comm)
-                obj.view(viewer)
-                viewer.destroy()
-        else:
-            import scipy.io
-            gathered = {}
-            for name, obj in objects.items():
-                if isinstance(obj, PETSc.Mat):
-                    gathered[name] = gather_csr(obj).real.tocsr()
-                else:
-                    gathered[name] = self.vector_to_numpy(obj).real[:, None]
-
-            def write_mtx():
-                for name, value in gathered.items():
-                    scipy.io.mmwrite(os.path.join(directory, name + ".mtx"), value,
-                                     field="real", symmetry="general")
-
-            on_root(mpi, write_mtx)
-
-        def write_units():
-            meta = {"length_unit_m": self.length_unit, "mass_unit_kg": self.mass_unit,
-                    "stiffness_unit_N_per_m": self.stiffness_unit, "time_unit_s": self.time_unit,
-                    "friction": self.friction, "dofs_per_grain": self.dofs_per_grain,
-                    "damping_model": self.damping.model, "xi_s": self.xi,
-                    "xi_reduced": self.xi_reduced, "n_dof": self.n_dof,
-                    "grain_ids": self.grain_ids.tolist(),
-                    "convention": "H(w) u = (-w^2 M - i w B + K) u = f_w(w) W, f_w = "
-                                  "-(wall_K - i w wall_B), all reduced; rotations as L0*theta"}
-            with open(os.path.join(directory, "units.json"), "w") as fh:
-                json.dump(meta, fh, indent=1)
-
-        on_root(mpi, write_units)
+        from .io.matrices import export_model
+        export_model(self, directory, format)
 
     def __repr__(self):
         return (f"LinearModel(n_grains={self.n_grains}, n_dof={self.n_dof}, "
