@@ -105,3 +105,25 @@ def test_from_model_proportional():
     q = p.with_xi(2e-7)
     assert q.xi == pytest.approx(2e-7 / m.time_unit, rel=1e-14)
     assert isinstance(p.K, PETSc.Mat)
+
+
+def test_norm_eps_takes_its_options_prefix():
+    """The Lanczos EPS behind problem.norms reads -gs_modes_norm_* (command line wins)."""
+    from granslepc.errors import ConvergenceError
+    from granslepc.problem import NORM_PREFIX
+
+    assert NORM_PREFIX == "gs_modes_norm_"
+    n = 60
+    K = sp.diags([np.full(n, 2.0), -np.ones(n - 1), -np.ones(n - 1)], [0, 1, -1]).tocsr()
+    opts = PETSc.Options()
+    opts.setValue(NORM_PREFIX + "eps_max_it", "1")
+    opts.setValue(NORM_PREFIX + "eps_ncv", "3")
+    try:
+        p = QuadraticEigenproblem.from_matrices(sp.eye(n), None, K)
+        with pytest.raises(ConvergenceError, match="gs_modes_norm_eps_max_it"):
+            p.norms  # noqa: B018
+    finally:
+        opts.delValue(NORM_PREFIX + "eps_max_it")
+        opts.delValue(NORM_PREFIX + "eps_ncv")
+    fresh = QuadraticEigenproblem.from_matrices(sp.eye(n), None, K)
+    assert fresh.norms[2] == pytest.approx(2 + 2 * np.cos(np.pi / (n + 1)), rel=1e-8)
