@@ -1,5 +1,7 @@
 """A degenerate spectrum keeps every copy; zero modes (mechanisms) are listed once each.
 
+Run serially and under mpiexec -n 2 (the zero modes come from a distributed solve).
+
 The frictionless simple-cubic lattice of 54 grains (3 x 3 laterally periodic columns of
 6 on a wall, uniform overlap 2e-6 R, PHYSICS.md 7.2): its vertical motion is nine
 independent copies of the chain of 6 masses, so every chain frequency is 9-fold; its
@@ -24,6 +26,7 @@ def lattice():
     return case, model
 
 
+@pytest.mark.mpi
 def test_every_copy_of_a_multiple_eigenvalue_and_each_zero_mode_once(lattice):
     case, model = lattice
     assert model.n_grains == 54 and model.rattlers.size == 0
@@ -53,6 +56,7 @@ def test_every_copy_of_a_multiple_eigenvalue_and_each_zero_mode_once(lattice):
     assert np.abs(K @ X).max() <= accepted_error(1e-10) * abs(K).max() * np.sqrt(n)
 
 
+@pytest.mark.mpi
 def test_a_window_counts_multiplicity(lattice):
     case, model = lattice
     first = case.expected["omega"][0]
