@@ -232,6 +232,8 @@ class LinearModel:
         packing included) must be equal on every rank: a mismatch raises
         InputError on all of them.
         """
+        if not all(hasattr(packing, a) for a in ("positions", "radii", "fixed", "grains")):
+            raise InputError(f"packing must be a Packing, got {type(packing).__name__}")
         check_agree(comm, "LinearModel.from_packing", friction=friction, damping=damping,
                     prestress=prestress, rattlers=rattlers, regularization=regularization,
                     mechanisms=mechanisms, grains=grains,
@@ -481,6 +483,9 @@ class LinearModel:
             so that H(omega) u = f_w W with u / W dimensionless and
             M_eff(omega) = (mass_weights . u / W) * mass_unit. Collective on comm.
         """
+        if isinstance(omega, bool) or not isinstance(omega, (int, float, np.integer, np.floating)) \
+                or not math.isfinite(omega):
+            raise InputError(f"omega must be a finite real frequency in rad/s, got {omega!r}")
         w = float(omega) * self.time_unit
         f = self._k_wall.copy()
         f.axpy(-1j * w * self.xi_reduced, self._c_wall)

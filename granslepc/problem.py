@@ -51,12 +51,19 @@ def _to_petsc(name, A, comm, n_expected=None):
     if sp.issparse(A):
         A = sp.csr_matrix(A)
     else:
-        A = np.asarray(A)
+        try:
+            A = np.asarray(A)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"{name} must be a numeric matrix ({exc})") from None
         if A.ndim != 2:
             raise InputError(f"{name} must be a 2-d matrix, got an array of shape {A.shape}")
+        if A.dtype.kind not in "biufc":
+            raise InputError(f"{name} must be a numeric matrix, got entries of type {A.dtype}")
         A = sp.csr_matrix(A)
     if A.shape[0] != A.shape[1]:
         raise InputError(f"{name} must be square, got shape {A.shape}")
+    if A.shape[0] == 0:
+        raise InputError(f"{name} is empty (n = 0): the problem has no degrees of freedom")
     if np.iscomplexobj(A.data) and np.any(A.data.imag != 0):
         raise InputError(f"{name} must be real (symmetric); it has complex entries")
     n = A.shape[0]
@@ -169,6 +176,8 @@ class QuadraticEigenproblem:
 
         Collective on model.comm.
         """
+        if not all(hasattr(model, a) for a in ("M", "B", "K", "frequency_unit", "time_unit")):
+            raise InputError(f"from_model needs a LinearModel, got {type(model).__name__}")
         comm = petsc_comm(getattr(model, "comm", None))
         xi = None
         damping = getattr(model, "damping", None)
@@ -476,7 +485,7 @@ def as_problem(problem, comm=None) -> QuadraticEigenproblem:
         if hasattr(problem, "K") and hasattr(problem, "M") and hasattr(problem, "frequency_unit"):
             problem = QuadraticEigenproblem.from_model(problem)
         else:
-            raise InputError("problem must be a QuadraticEigenproblem or a LinearModel, "
+            raise InputError("needs a QuadraticEigenproblem (or a LinearModel) as problem, "
                              f"got {type(problem).__name__}")
     if comm is not None:
         from mpi4py import MPI

@@ -152,15 +152,13 @@ API = [
         InputError, r"K has non-finite entries"),
     Bad("from_matrices: NaN xi declared", lambda files, out:
         QuadraticEigenproblem.from_matrices(I4, 0.1 * K4, K4, xi=np.nan),
-        InputError, r"xi", defect=f"{PROBLEM}: xi=nan is accepted (B = nan K)"),
+        InputError, r"xi"),
     Bad("generate_packing: infinite target pressure", lambda files, out:
         generate_packing(5, 1, target_pressure=np.inf), InputError, r"target_pressure"),
     Bad("solve_modes: NaN target (dense)", lambda files, out, problem:
-        solve_modes(problem, nev=3, target=np.nan, method="dense"), InputError, TARGET,
-        defect=f"{MODES}: target=nan silently returns the lowest modes"),
+        solve_modes(problem, nev=3, target=np.nan, method="dense"), InputError, TARGET),
     Bad("solve_modes: infinite target (pep)", lambda files, out, problem:
-        solve_modes(problem, nev=3, target=np.inf, method="pep"), InputError, TARGET,
-        defect=f"{MODES}: target=inf fails in the LU of P(inf+nanj), not named"),
+        solve_modes(problem, nev=3, target=np.inf, method="pep"), InputError, TARGET),
     Bad("solve_modes: NaN window end", lambda files, out, problem:
         solve_modes(problem, window=(np.nan, 2e4)), InputError, r"window must be \(a, b\)"),
     Bad("solve_modes: NaN tol", lambda files, out, problem:
@@ -168,7 +166,7 @@ API = [
     Bad("undamped_modes: NaN target", lambda files, out, problem:
         undamped_modes(problem, nev=1, target=np.nan), InputError, r"target must be"),
     Bad("wall_force: NaN frequency", lambda files, out, model: model.wall_force(np.nan),
-        InputError, r"omega", defect=f"{MODEL}: wall_force(nan) returns a NaN vector"),
+        InputError, r"omega"),
     # -- wrong shapes
     Bad("Packing: positions (n, 2)", lambda files, out: _one(positions=[[0.5e-2, 0.5e-2]]),
         InputError, r"positions must have shape \(n_grains, 3\)"),
@@ -187,13 +185,11 @@ API = [
         QuadraticEigenproblem.from_matrices(np.ones(4), None, K4),
         InputError, r"M must be a 2-d matrix"),
     Bad("solve_modes: window of three numbers", lambda files, out, problem:
-        solve_modes(problem, window=(1.0, 2.0, 3.0)), InputError, r"window[^.\n]*\(a, b\)",
-        defect=f"{MODES}: window=(1, 2, 3) gives a bare ValueError (unpacking)"),
+        solve_modes(problem, window=(1.0, 2.0, 3.0)), InputError, r"window[^.\n]*\(a, b\)"),
     Bad("to_grains: vector of the wrong length", lambda files, out, model:
         model.to_grains(np.zeros(3)), InputError, r"x must have shape \(42,\)"),
     Bad("damped_estimate: vectors of the wrong length", lambda files, out, problem:
-        damped_estimate(problem, np.zeros(3)), InputError, r"shape|rows|length",
-        defect=f"{MODES}: a bare ValueError from PETSc's array size check"),
+        damped_estimate(problem, np.zeros(3)), InputError, r"shape|rows|length"),
     # -- wrong types
     Bad("Packing: positions are strings", lambda files, out: _one(positions=[["a", "b", "c"]]),
         InputError, r"positions must be numeric"),
@@ -214,35 +210,28 @@ API = [
     Bad("LinearModel: damping a float", lambda files, out, n14:
         LinearModel.from_packing(n14, damping=1e-7), InputError, r"damping must be a Damping"),
     Bad("LinearModel: packing None", lambda files, out: LinearModel.from_packing(None),
-        InputError, r"[Pp]acking", defect=f"{MODEL}: AttributeError 'NoneType' ... 'positions'"),
+        InputError, r"[Pp]acking"),
     Bad("QuadraticEigenproblem.from_model: None", lambda files, out:
-        QuadraticEigenproblem.from_model(None), InputError, r"LinearModel|model",
-        defect=f"{PROBLEM}: AttributeError 'NoneType' object has no attribute 'M'"),
+        QuadraticEigenproblem.from_model(None), InputError, r"LinearModel|model"),
     Bad("from_matrices: entries are strings", lambda files, out:
-        QuadraticEigenproblem.from_matrices([["a"]], None, [["b"]]), InputError, r"M",
-        defect=f"{PROBLEM}: a bare TypeError from scipy (no supported conversion)"),
+        QuadraticEigenproblem.from_matrices([["a"]], None, [["b"]]), InputError, r"M"),
     Bad("from_matrices: frequency_unit a string", lambda files, out:
         QuadraticEigenproblem.from_matrices(I4, None, K4, frequency_unit="1"),
-        InputError, r"frequency_unit", defect=f"{PROBLEM}: a bare TypeError from np.isfinite"),
+        InputError, r"frequency_unit"),
     Bad("solve_modes: an array instead of a problem", lambda files, out:
         solve_modes(np.eye(3)), InputError, r"needs a QuadraticEigenproblem"),
     Bad("solve_modes: target a word", lambda files, out, problem:
-        solve_modes(problem, nev=2, target="abc"), InputError, TARGET,
-        defect=f"{MODES}: a bare ValueError from complex('abc')"),
+        solve_modes(problem, nev=2, target="abc"), InputError, TARGET),
     Bad("solve_modes: tol a word", lambda files, out, problem:
         solve_modes(problem, method="dense", tol="x"), InputError,
-        r"tol[^.\n]*(number|in \(0, 1\))",
-        defect=f"{MODES}: a bare TypeError from np.isfinite"),
+        r"tol[^.\n]*(number|in \(0, 1\))"),
     Bad("solve_modes: nev a bool", lambda files, out, problem:
-        solve_modes(problem, nev=True, target=3e4), InputError, r"nev",
-        defect=f"{MODES}: nev=True is taken as nev=1"),
+        solve_modes(problem, nev=True, target=3e4), InputError, r"nev"),
     Bad("solve_modes: vectors a word", lambda files, out, problem:
-        solve_modes(problem, method="dense", vectors="no"), InputError, r"vectors",
-        defect=f"{MODES}: vectors='no' is truthy, vectors are returned"),
+        solve_modes(problem, method="dense", vectors="no"), InputError, r"vectors"),
     Bad("solve_modes: solver_parameters a list", lambda files, out, problem:
         solve_modes(problem, nev=2, target=3e4, method="pep", solver_parameters=[1, 2]),
-        InputError, r"solver_parameters",
-        defect=f"{MODES}: a bare TypeError from dict()"),
+        InputError, r"solver_parameters"),
     Bad("write_packing: not a Packing", lambda files, out: write_packing("x", out / "p.h5"),
         InputError, r"expected a Packing, got str"),
     # -- empty sets
@@ -251,8 +240,7 @@ API = [
         InputError, r"Packing is empty"),
     Bad("from_matrices: 0 x 0 matrices", lambda files, out:
         QuadraticEigenproblem.from_matrices(np.zeros((0, 0)), None, np.zeros((0, 0))),
-        InputError, r"empty|no degrees of freedom|n = 0",
-        defect=f"{PROBLEM}: an n = 0 problem is accepted"),
+        InputError, r"empty|no degrees of freedom|n = 0"),
     Bad("LinearModel: every grain a wall", lambda files, out, n14:
         LinearModel.from_packing(n14.replace(fixed=np.ones(n14.n_grains, bool))),
         InputError, r"nothing to linearize"),
@@ -300,8 +288,7 @@ API = [
         solve_modes(problem, window=(3e4, 2e4)), InputError, r"0 < a < b"),
     Bad("solve_modes: negative window_nev", lambda files, out, problem:
         solve_modes(problem, window=(2e4, 3e4), method="pep",
-                    solver_parameters={"window_nev": -3}), InputError, r"window_nev",
-        defect=f"{MODES}: a raw PETSc error (PEPSetDimensions: Illegal value of nev)"),
+                    window_nev=-3), InputError, r"window_nev"),
     Bad("solve_modes: unknown PEP type", lambda files, out, problem:
         solve_modes(problem, nev=2, target=3e4, method="pep",
                     solver_parameters={"pep_type": "bogus"}), InputError, r"pep_type 'bogus'"),
@@ -328,7 +315,7 @@ API = [
         solve_modes(problem, method="dense", on_inaccurate="ignore"),
         InputError, r"on_inaccurate must be"),
     Bad("solve_modes: window_count 'bogus'", lambda files, out, problem:
-        solve_modes(problem, window=(2e4, 3e4), solver_parameters={"window_count": "bogus"}),
+        solve_modes(problem, window=(2e4, 3e4), window_count="bogus"),
         InputError, r"window_count must be"),
     Bad("solve_modes: misspelt solver parameter", lambda files, out, problem:
         solve_modes(problem, nev=2, target=3e4, method="pep",
@@ -392,7 +379,7 @@ API = [
         solve_modes(problem, nev=3), InputError, r"nev needs a target"),
     Bad("solve_modes: inertia count with contact damping", lambda files, out, model:
         solve_modes(model.with_damping(Damping("contact", 1e-7)), window=(2e4, 3e4),
-                    method="pep", solver_parameters={"window_count": "inertia"}),
+                    method="pep", window_count="inertia"),
         InputError, r"'inertia' needs proportional damping"),
     Bad("LinearModel: regularization with rattlers removed", lambda files, out, n14:
         LinearModel.from_packing(n14, regularization=1e-8), InputError,

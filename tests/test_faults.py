@@ -345,7 +345,7 @@ import sys
 from mpi4py import MPI
 import granslepc
 import granslepc.modes.pep as pep
-import granslepc.modes.solve as solve
+import granslepc.modes.finalize as finalize
 from granslepc.model import Damping, LinearModel
 from granslepc.modes import solve_modes
 
@@ -358,7 +358,7 @@ if comm.rank == comm.size - 1:
     if sys.argv[1] == "pep":
         pep.PEPSolver.solve = injected
     else:
-        solve.refine_pairs = injected
+        finalize.refine_pairs = injected
 print(f"solving {comm.rank}", flush=True)
 try:
     solve_modes(model, nev=4, target=3e4, method="pep")

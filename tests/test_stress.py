@@ -178,10 +178,7 @@ def test_xi_sweep_pep_near_a_target(slip14, factor):
     np.testing.assert_allclose(np.sort(np.abs(ms.omega - target)), nearest, rtol=1e-8)
 
 
-@pytest.mark.parametrize("offset", [-1e-8, pytest.param(0.0, marks=pytest.mark.xfail(
-    strict=True, reason="granslepc.modes: at exactly xi_c the coalescing pair (|Re omega| ~ "
-    "6e-9 |omega| < AXIS_TOL) is folded onto the imaginary axis and merged as a duplicate: "
-    "the full set has 2n - 1 roots")), 1e-8])
+@pytest.mark.parametrize("offset", [-1e-8, 0.0, 1e-8])
 def test_xi_within_1e_8_of_xi_c(slip14, offset):
     """Guards against returning a coalescing pair as precise: at xi_c (1 + offset) the
     lowest mode's two roots meet at -i omega_0 (an exceptional point, defective, so no

@@ -32,7 +32,7 @@ def positive_int(name, value, upper=None, hint=""):
 def tolerance(tol):
     """A relative tolerance in (0, 1)."""
     if isinstance(tol, bool) or not isinstance(tol, numbers.Real) or not 0 < tol < 1:
-        raise InputError(f"tol must be a number in (0, 1), got {tol!r}")
+        raise InputError(f"tol must be in (0, 1) (a number), got {tol!r}")
     return float(tol)
 
 

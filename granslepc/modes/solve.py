@@ -30,6 +30,7 @@ raised, because no backward-stable method can do better.
 
 from __future__ import annotations
 
+import numbers
 from types import MappingProxyType
 
 import numpy as np
@@ -176,7 +177,11 @@ def _request(problem, nev, target, window, starts):
         if isinstance(window, (str, bytes)) or np.ndim(window) != 1 or len(window) != 2:
             raise InputError(f"window must be a pair (a, b) of frequencies in rad/s, got "
                              f"{window!r}")
-        a, b = (number(f"window[{i}]", v, real=True) for i, v in enumerate(window))
+        for i, v in enumerate(window):
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not np.isfinite(v):
+                raise InputError(f"window must be (a, b) of finite frequencies with 0 < a < b "
+                                 f"rad/s; window[{i}] = {v!r}")
+        a, b = float(window[0]), float(window[1])
         if not 0 < a < b:
             raise InputError(f"window must be (a, b) with 0 < a < b rad/s, got {window!r}; "
                              "modes on Re omega = 0 (overdamped, zero) are not counted "

@@ -18,12 +18,13 @@ import numbers
 
 import numpy as np
 import scipy.linalg as sla
+from mpi4py import MPI
 
 from .._mpi import check_agree
 from .._petsc import PETSc, SLEPc
 from ..errors import ConvergenceError, InputError
 from ..problem import as_problem
-from ._checks import positive_int, tolerance
+from ._checks import tolerance
 from ._slepc import targeted_eps
 from .options import OptionsManager
 from .refine import local_dense
@@ -49,7 +50,10 @@ def undamped_modes(problem, *, nev, target, tol=1e-10, options_prefix="gs_modes_
                 nev=nev, target=target, tol=tol, options_prefix=options_prefix,
                 solver_parameters=solver_parameters)
     problem = as_problem(problem)
-    nev = positive_int("nev", nev, problem.n, f" (nev must be in [1, n = {problem.n}])")
+    if isinstance(nev, bool) or not isinstance(nev, numbers.Integral) \
+            or not 1 <= nev <= problem.n:
+        raise InputError(f"nev must be in [1, n = {problem.n}], got {nev!r}")
+    nev = int(nev)
     if isinstance(target, bool) or not isinstance(target, numbers.Real) \
             or not (np.isfinite(target) and target >= 0):
         raise InputError(f"target must be a frequency >= 0 rad/s, got {target!r}")
@@ -145,6 +149,11 @@ def damped_estimate(problem, X_local) -> np.ndarray:
     X_local = np.asarray(X_local, complex)
     if X_local.ndim == 1:
         X_local = X_local[:, None]
+    r0, r1 = problem.ownership_range
+    wrong = X_local.ndim != 2 or X_local.shape[0] != r1 - r0
+    if problem.comm.tompi4py().allreduce(wrong, op=MPI.LOR):  # raised on every rank
+        raise InputError(f"X_local must have this rank's {r1 - r0} rows (n_local, k), got an "
+                         f"array of shape {X_local.shape}")
     mpi = problem.comm.tompi4py()
     Xm = local_dense(problem, X_local)
     quad = []

@@ -19,14 +19,14 @@ SOLVE_MODES = [  # (keyword arguments, words the message must contain)
     ({"nev": "3", "target": 1.0}, "nev must be a positive integer"),
     ({"window": (1, 2, 3)}, "window must be a pair"),
     ({"window": "ab"}, "window must be a pair"),
-    ({"window": ("a", 2)}, r"window\[0\] must be a finite real number"),
-    ({"window": (1.0, NAN)}, r"window\[1\] must be a finite real number"),
-    ({"window": (1.0, 2j)}, r"window\[1\] must be a finite real number"),
+    ({"window": ("a", 2)}, r"window must be \(a, b\) of finite .*window\[0\] = 'a'"),
+    ({"window": (1.0, NAN)}, r"window must be \(a, b\) of finite .*window\[1\] = nan"),
+    ({"window": (1.0, 2j)}, r"window must be \(a, b\) of finite .*window\[1\] = 2j"),
     ({"window": (2.0, 1.0)}, "0 < a < b"),
-    ({"tol": "x"}, r"tol must be a number in \(0, 1\)"),
-    ({"tol": 0.0}, r"tol must be a number in \(0, 1\)"),
-    ({"tol": NAN}, r"tol must be a number in \(0, 1\)"),
-    ({"tol": True}, r"tol must be a number in \(0, 1\)"),
+    ({"tol": "x"}, r"tol must be in \(0, 1\)"),
+    ({"tol": 0.0}, r"tol must be in \(0, 1\)"),
+    ({"tol": NAN}, r"tol must be in \(0, 1\)"),
+    ({"tol": True}, r"tol must be in \(0, 1\)"),
     ({"vectors": "yes"}, "vectors must be True or False"),
     ({"on_inaccurate": "ignore"}, "on_inaccurate must be one of"),
     ({"method": 3}, "method must be"),
@@ -53,7 +53,7 @@ def test_solve_modes_names_the_bad_argument(shipped, kwargs, words):
 
 
 def test_problem_argument():
-    with pytest.raises(InputError, match="problem must be a QuadraticEigenproblem"):
+    with pytest.raises(InputError, match="needs a QuadraticEigenproblem"):
         solve_modes(np.eye(3))
 
 
@@ -67,7 +67,7 @@ def test_siblings_name_the_bad_argument(shipped):
         (lambda: determinant_zeros(p, [1.0], max_it=0), "max_it must be a positive integer"),
         (lambda: undamped_modes(p, nev=2, target="abc"), "target must be a frequency"),
         (lambda: undamped_modes(p, nev=2, target=NAN), "target must be a frequency"),
-        (lambda: undamped_modes(p, nev=1.5, target=1.0), "nev must be a positive integer"),
+        (lambda: undamped_modes(p, nev=1.5, target=1.0), r"nev must be in \[1, n = 42\]"),
         (lambda: undamped_modes(p, nev=2, target=1.0, tol=0), "tol must be"),
     ]:
         with pytest.raises(InputError, match=words):
