@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._mpi import check_agree, on_every_rank, petsc_comm
+from ._petsc import PETSc  # noqa: F401  (PETSc-bound: importing the model checks the build)
 from .assembly import (
     assemble_rows,
     contact_stiffnesses,

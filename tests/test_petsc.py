@@ -69,7 +69,8 @@ USER_PETSC = """
     ms = solve_modes(prob, method="dense")
     # undamped, M = I, K = diag(1..n): omega = sqrt(1..n), to the refinement's 1e-10
     assert np.allclose(ms.omega.real, np.sqrt(np.arange(1, n + 1)), rtol=1e-10, atol=0)
-    print("ok", comm.getSize())
+    sys.stdout.write("ok %d\\n" % comm.getSize())  # one write per rank: no interleaving
+    sys.stdout.flush()
 """
 
 
