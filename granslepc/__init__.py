@@ -1,7 +1,8 @@
 """granslepc: damped vibrations of granular packings.
 
 Pipeline: Packing -> dem (packings) -> network (contacts) -> model (M, K, B)
--> problem (quadratic eigenproblem) -> modes (complex normal modes).
+-> problem (quadratic eigenproblem) -> modes (complex normal modes)
+-> continuation (mode trajectories in the damping xi, critical damping).
 
 PETSc-bound names (LinearModel, QuadraticEigenproblem, solve_modes, ...) are
 imported on first use, so that the geometry and DEM parts load without PETSc.
@@ -43,6 +44,8 @@ _LAZY = {
     "effective_mass": "granslepc.effective_mass",
     "EffectiveMass": "granslepc.effective_mass",
     "shake": "granslepc.dem.shaking",
+    "trace_modes": "granslepc.continuation",
+    "Trajectories": "granslepc.continuation",
 }
 
 __all__ = ["__version__", "data", "Grains", "Packing", "GranslepcError", "InputError",

@@ -1,0 +1,369 @@
+"""The damping family ``P(omega, xi) = omega^2 M + i omega xi C - K`` and its linear algebra.
+
+Two interchangeable implementations, both working on the rows a rank owns
+(vectors are numpy arrays of local rows; every scalar they return is the
+same on every rank):
+
+- :class:`SparseFamily`: M, C, K as distributed PETSc AIJ matrices; ``P`` is
+  refilled in place on the union sparsity pattern and factorized by
+  MUMPS through a PETSc KSP (``preonly`` + ``lu``, options prefix
+  ``gs_trace_``, ``setFromOptions``, so ``-gs_trace_pc_factor_mat_solver_type``
+  and every ``-gs_trace_mat_mumps_*`` option apply). The symbolic analysis is
+  done once; each factorization after it is numeric only.
+- :class:`DenseFamily`: numpy arrays and LAPACK, on one process, for small
+  problems, where a PETSc call costs more than the factorization itself.
+
+Both also factor the real bordered Jacobian of the exceptional-point system
+(see :mod:`granslepc.continuation.tracer`) and build the
+:class:`~granslepc.problem.QuadraticEigenproblem` at a given xi for the
+eigensolver fallback. Units are the problem's (reduced for a packing).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from .._petsc import PETSc
+from ..problem import QuadraticEigenproblem
+
+__all__ = ["SparseFamily", "DenseFamily", "SolveFailure", "OPTIONS_PREFIX"]
+
+#: PETSc options prefix of every solver the continuation creates.
+OPTIONS_PREFIX = "gs_trace_"
+#: LU package: MUMPS pivots, and P(omega) near an eigenvalue is nearly singular
+#: and indefinite by design (PETSc's own LU does not pivot).
+LU_PACKAGE = "mumps"
+
+_SUBSET = PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN
+_DIFFERENT = PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN
+
+
+class SolveFailure(Exception):
+    """A factorization or solve failed (exactly singular matrix, or a PETSc error)."""
+
+
+def _direct_ksp(comm):
+    """KSP preonly + LU by MUMPS with the ``gs_trace_`` prefix, command line applied."""
+    ksp = PETSc.KSP().create(comm)
+    ksp.setOptionsPrefix(OPTIONS_PREFIX)
+    ksp.setType(PETSc.KSP.Type.PREONLY)
+    pc = ksp.getPC()
+    pc.setType(PETSc.PC.Type.LU)
+    pc.setFactorSolverType(LU_PACKAGE)
+    ksp.setFromOptions()
+    return ksp
+
+
+class _Family:
+    """What both implementations share: norms, counters, dot products."""
+
+    def __init__(self, n, mpi, norms, frequency_unit):
+        self.n = int(n)
+        self.mpi = mpi
+        self.norms = tuple(float(v) for v in norms)  # (||M||_2, ||C||_2, ||K||_2)
+        self.frequency_unit = float(frequency_unit)
+        self.factorizations = 0
+        self.solves = 0
+        self.shift = None  # omega of the factorization in use
+
+    def sums(self, *values) -> np.ndarray:
+        """Sum over ranks of several local partial sums at once (one allreduce)."""
+        local = np.array(values, dtype=complex)
+        if self.mpi.size == 1:
+            return local
+        return self.mpi.allreduce(local)
+
+    def weight(self, omega, xi) -> float:
+        """``|w|^2 ||M|| + |w| xi ||C|| + ||K||``: the backward-error weight at (w, xi)."""
+        nM, nC, nK = self.norms
+        a = abs(omega)
+        return a * a * nM + a * abs(xi) * nC + nK
+
+
+class SparseFamily(_Family):
+    """M, C, K as distributed PETSc matrices, with MUMPS factorizations of P(omega, xi).
+
+    Parameters
+    ----------
+    M, C, K : PETSc.Mat
+        Real symmetric AIJ matrices, same layout (problem units).
+    comm : PETSc.Comm
+    norms : (float, float, float)
+        ``(||M||_2, ||C||_2, ||K||_2)``.
+    frequency_unit : float
+        rad/s per unit of omega.
+
+    Collective on comm (every method).
+    """
+
+    kind = "mumps"
+
+    def __init__(self, M, C, K, *, comm, norms, frequency_unit):
+        super().__init__(M.getSize()[0], comm.tompi4py(), norms, frequency_unit)
+        self.comm = comm
+        self.M, self.C, self.K = M, C, K
+        self.rows = M.getOwnershipRange()
+        self.is_last = self.mpi.rank == self.mpi.size - 1
+        # P(omega, xi) lives on the union of the three patterns; the values of each
+        # matrix on that pattern are kept, so refilling P is one numpy expression
+        A = K.copy()
+        A.axpy(1.0, C, structure=_DIFFERENT)
+        A.axpy(1.0, M, structure=_DIFFERENT)
+        self._indptr, self._indices, _ = A.getValuesCSR()
+        self._values = []
+        for X in (M, C, K):
+            Z = A.duplicate(copy=False)
+            Z.axpy(1.0, X, structure=_SUBSET)
+            ip, ind, val = Z.getValuesCSR()
+            if not (np.array_equal(ip, self._indptr) and np.array_equal(ind, self._indices)):
+                raise RuntimeError("the union sparsity pattern of M, C and K could not be "
+                                   "kept (PETSc dropped explicit zeros)")
+            self._values.append(val.real.copy())
+            Z.destroy()
+        self._A = A
+        self._ksp = None
+        self._fold_ksp = None
+        self._xv, self._yv = M.createVecs()
+        self._outs = [M.createVecLeft() for _ in range(3)]
+        self._qep_mats = None
+
+    # -------------------------------------------------------------- products
+    def apply(self, x):
+        """``(M x, C x, K x)``, local rows."""
+        self._xv.setArray(x)
+        out = []
+        for A, y in zip((self.M, self.C, self.K), self._outs, strict=True):
+            A.mult(self._xv, y)
+            out.append(y.getArray().copy())
+        return out
+
+    def gather(self, x) -> np.ndarray:
+        """All entries of a distributed vector, on every rank."""
+        if self.mpi.size == 1:
+            return np.array(x)
+        return np.concatenate(self.mpi.allgather(np.asarray(x)))
+
+    def local(self, x_full) -> np.ndarray:
+        """The rows of a full vector that this rank owns."""
+        r0, r1 = self.rows
+        return np.array(x_full[r0:r1], dtype=complex)
+
+    # ---------------------------------------------------------------- P(omega)
+    def factor(self, omega, xi):
+        """LU of ``P(omega, xi) = omega^2 M + i omega xi C - K`` (kept for :meth:`solve`)."""
+        m, c, k = self._values
+        vals = (omega * omega) * m + (1j * omega * xi) * c - k
+        self._A.setValuesCSR(self._indptr, self._indices, vals)
+        self._A.assemble()
+        if self._ksp is None:
+            self._ksp = _direct_ksp(self.comm)
+        self._ksp.setOperators(self._A)
+        try:
+            self._ksp.setUp()
+        except PETSc.Error as exc:
+            raise SolveFailure(f"LU of P({omega:.6g}) failed: {exc}") from None
+        self.factorizations += 1
+        self.shift = omega
+
+    def solve(self, b) -> np.ndarray:
+        """``P^-1 b`` with the last factorization (local rows)."""
+        self._xv.setArray(b)
+        try:
+            self._ksp.solve(self._xv, self._yv)
+        except PETSc.Error as exc:
+            raise SolveFailure(f"solve with the LU of P failed: {exc}") from None
+        self.solves += 1
+        if self._ksp.getConvergedReason() < 0:
+            raise SolveFailure("solve with the LU of P diverged (singular factor)")
+        return self._yv.getArray().copy()
+
+    # ------------------------------------------------- exceptional-point system
+    def fold_solve(self, s, xi, cols, rows, corner, rhs, rhs_border):
+        """Solve the real bordered system ``[[Q, cols], [rows, corner]] z = [rhs; rhs_border]``.
+
+        ``Q = -s^2 M + s xi C - K`` (real at omega = -i s), ``cols`` two local column
+        blocks (n_local, 2), ``rows`` two full rows (2, n) (the same on every rank),
+        ``corner`` (2, 2). The two extra unknowns and equations live on the last
+        rank. One MUMPS factorization of the (n + 2) matrix.
+
+        Returns
+        -------
+        z_local : (n_local,) ndarray, z_border : (2,) ndarray, both real.
+        """
+        m, c, k = self._values
+        r0, r1 = self.rows
+        n = self.n
+        Q = sp.csr_matrix(((-s * s) * m + (s * xi) * c - k, self._indices, self._indptr),
+                          shape=(r1 - r0, n))
+        block = sp.hstack([Q, sp.csr_matrix(np.asarray(cols, float))], format="csr")
+        if self.is_last:
+            border = sp.csr_matrix(np.hstack([np.asarray(rows, float),
+                                              np.asarray(corner, float)]))
+            block = sp.vstack([block, border], format="csr")
+        block.sort_indices()
+        nloc = block.shape[0]
+        J = PETSc.Mat().createAIJ(size=((nloc, n + 2), (nloc, n + 2)), comm=self.comm,
+                                  csr=(block.indptr.astype(PETSc.IntType),
+                                       block.indices.astype(PETSc.IntType),
+                                       block.data.astype(PETSc.ScalarType)))
+        J.assemble()
+        b, z = J.createVecs()
+        local_rhs = np.asarray(rhs, float)
+        if self.is_last:
+            local_rhs = np.concatenate([local_rhs, np.asarray(rhs_border, float)])
+        b.setArray(local_rhs)
+        if self._fold_ksp is None:
+            self._fold_ksp = _direct_ksp(self.comm)
+        self._fold_ksp.setOperators(J)
+        try:
+            self._fold_ksp.setUp()
+            self._fold_ksp.solve(b, z)
+        except PETSc.Error as exc:
+            raise SolveFailure(f"LU of the exceptional-point Jacobian failed: {exc}") from None
+        finally:
+            self.factorizations += 1
+            self.solves += 1
+        if self._fold_ksp.getConvergedReason() < 0:
+            raise SolveFailure("the exceptional-point Jacobian is singular")
+        out = z.getArray().real.copy()
+        for obj in (J, b, z):
+            obj.destroy()
+        z_local = out[: r1 - r0]
+        z_border = self.mpi.bcast(out[r1 - r0:] if self.is_last else None,
+                                  root=self.mpi.size - 1)
+        return z_local, np.asarray(z_border, float)
+
+    # ----------------------------------------------------------- eigensolver
+    def qep(self, xi) -> QuadraticEigenproblem:
+        """The eigenproblem at damping xi (problem units): ``B = xi C``, K and M shared."""
+        B = self.C.copy()
+        B.scale(xi)
+        return QuadraticEigenproblem(self.M, B, self.K, comm=self.comm,
+                                     frequency_unit=self.frequency_unit)
+
+    def vec(self, x):
+        """A PETSc Vec of the problem's layout holding x (an initial space)."""
+        v = self.M.createVecRight()
+        v.setArray(x)
+        return v
+
+    def destroy(self):
+        """Free the PETSc objects made here (not M, C, K)."""
+        for obj in (self._ksp, self._fold_ksp, self._A, self._xv, self._yv, *self._outs):
+            if obj is not None:
+                obj.destroy()
+        self._ksp = self._fold_ksp = None
+
+
+class DenseFamily(_Family):
+    """M, C, K as dense numpy arrays on one process; LAPACK factorizations.
+
+    Parameters
+    ----------
+    M, C, K : (n, n) real ndarray
+    norms : (float, float, float)
+    frequency_unit : float
+    """
+
+    kind = "dense"
+
+    def __init__(self, M, C, K, *, norms, frequency_unit):
+        from mpi4py import MPI
+
+        M, C, K = (np.asarray(A, float) for A in (M, C, K))
+        super().__init__(M.shape[0], MPI.COMM_SELF, norms, frequency_unit)
+        self.Md, self.Cd, self.Kd = M, C, K
+        self.rows = (0, self.n)
+        self.is_last = True
+        self._lu = None
+        self._petsc = None
+
+    def apply(self, x):
+        """``(M x, C x, K x)``."""
+        return [self.Md @ x, self.Cd @ x, self.Kd @ x]
+
+    def gather(self, x) -> np.ndarray:
+        """The vector itself (one process holds all rows)."""
+        return np.array(x)
+
+    def local(self, x_full) -> np.ndarray:
+        """The vector itself, complex."""
+        return np.array(x_full, dtype=complex)
+
+    def factor(self, omega, xi):
+        """LU (LAPACK getrf) of ``P(omega, xi)``."""
+        P = (omega * omega) * self.Md + (1j * omega * xi) * self.Cd - self.Kd
+        with warnings.catch_warnings():  # an exactly zero pivot is reported below
+            warnings.simplefilter("ignore", sla.LinAlgWarning)
+            lu, piv = sla.lu_factor(P, check_finite=False)
+        if not np.all(np.isfinite(lu)) or np.any(np.diag(lu) == 0):
+            raise SolveFailure(f"P({omega:.6g}) is exactly singular")
+        self._lu = (lu, piv)
+        self.factorizations += 1
+        self.shift = omega
+
+    def solve(self, b) -> np.ndarray:
+        """``P^-1 b`` with the last factorization."""
+        self.solves += 1
+        return sla.lu_solve(self._lu, b, check_finite=False)
+
+    def fold_solve(self, s, xi, cols, rows, corner, rhs, rhs_border):
+        """Dense counterpart of :meth:`SparseFamily.fold_solve`."""
+        n = self.n
+        J = np.zeros((n + 2, n + 2))
+        J[:n, :n] = (-s * s) * self.Md + (s * xi) * self.Cd - self.Kd
+        J[:n, n:] = np.asarray(cols, float)
+        J[n:, :n] = np.asarray(rows, float)
+        J[n:, n:] = np.asarray(corner, float)
+        self.factorizations += 1
+        self.solves += 1
+        try:
+            z = sla.solve(J, np.concatenate([np.asarray(rhs, float),
+                                             np.asarray(rhs_border, float)]),
+                          check_finite=False)
+        except (sla.LinAlgError, ValueError) as exc:
+            raise SolveFailure(f"the exceptional-point Jacobian is singular: {exc}") from None
+        if not np.all(np.isfinite(z)):
+            raise SolveFailure("the exceptional-point Jacobian is singular")
+        return z[:n], z[n:]
+
+    def _mats(self):
+        if self._petsc is None:
+            comm = PETSc.COMM_SELF
+            mats = []
+            for A in (self.Md, self.Cd, self.Kd):
+                S = sp.csr_matrix(A)
+                S.sort_indices()
+                mat = PETSc.Mat().createAIJ(size=A.shape, comm=comm,
+                                            csr=(S.indptr.astype(PETSc.IntType),
+                                                 S.indices.astype(PETSc.IntType),
+                                                 S.data.astype(PETSc.ScalarType)))
+                mat.assemble()
+                mats.append(mat)
+            self._petsc = mats
+        return self._petsc
+
+    def qep(self, xi) -> QuadraticEigenproblem:
+        """The eigenproblem at xi as PETSc matrices on COMM_SELF (eigensolver fallback)."""
+        M, C, K = self._mats()
+        B = C.copy()
+        B.scale(xi)
+        return QuadraticEigenproblem(M, B, K, comm=PETSc.COMM_SELF,
+                                     frequency_unit=self.frequency_unit)
+
+    def vec(self, x):
+        """A sequential PETSc Vec holding x."""
+        v = self._mats()[0].createVecRight()
+        v.setArray(x)
+        return v
+
+    def destroy(self):
+        """Free the PETSc copies made for the fallback."""
+        for mat in self._petsc or ():
+            mat.destroy()
+        self._petsc = None
+

@@ -1,0 +1,865 @@
+"""Continuation of one mode in xi, through its exceptional point and beyond.
+
+Family (PHYSICS.md section 9): ``P(omega, xi) = omega^2 M + i omega xi C - K``,
+M, C, K real symmetric, so P is complex symmetric and the left eigenvector of
+a simple eigenvalue is x itself (transpose, no conjugate). Everything here is
+in the problem's units.
+
+Predictor
+    The tangent ``d omega / d xi = -i omega x^T C x / x^T (2 omega M + i xi C) x``,
+    with a second-order term from the change of the tangent since the
+    previous point; the vector is extrapolated linearly from the last two.
+Corrector
+    Newton on the bordered system ``[P(w) P'(w)x; c^T 0] [dx; dw] =
+    -[P(w)x; c^T x - 1]`` with ``c = conj(x_prev)``. Eliminating dx with one
+    LU of P(w) gives ``v = P(w)^-1 P'(w) x``, ``x <- v / c^T v``,
+    ``w <- w - 1 / c^T v``: one factorization and one solve per iteration. The
+    eigenvalue is then taken as the root nearest w of the complex-symmetric
+    Rayleigh functional ``x^T P(z) x = 0`` (three products, no solve), which
+    makes the iteration locally cubic. While the last factorization still
+    contracts the backward error by at least ``reuse_rate`` per iteration it is
+    reused (residual inverse iteration, ``x <- x - P(sigma)^-1 P(w) x``) instead
+    of factorizing again.
+Step acceptance
+    A step is accepted when (1) the corrector reaches the backward error
+    ``eta_target`` within ``max_newton`` iterations, every iteration with a new
+    factorization reducing it at least by half; (2) the complex-symmetric MAC
+    of the new pair with the previous one, ``|x_a^T W x_b|^2 / (|x_a^T P'_a x_a|
+    |x_b^T P'_b x_b|)`` with ``W = (w_a + w_b) M + i xi C`` (zero between
+    distinct eigenpairs of one P, one for a pair with itself), is at least
+    ``mac_min``; (3) the mode stays on its side: Re w > 0 before the
+    exceptional point (not on the axis, not the mirror image). Otherwise the
+    eigensolver (SLEPc PEP, shift at the prediction, the previous vector as
+    initial space) is asked at the same xi, its candidate with the largest
+    MAC passing the same test is polished by Newton; if that fails too, the
+    step is cut by 4. The step size aims at a relative predictor error
+    ``predictor_tol``.
+Exceptional point
+    When ``Re w / |w|`` falls below ``ep_ratio`` (or a step lands on the
+    axis), the critical damping is solved for directly: with ``w = -i s`` P is
+    real, ``Q(s, xi) = -s^2 M + s xi C - K``, and the conditions
+    ``Q x = 0``, ``x^T D x = 0`` (``D = dQ/ds = xi C - 2 s M``, i.e.
+    ``x^T P'(w) x = 0``), ``c^T x = 1`` are n + 2 real equations in (x, s, xi): a
+    fold of the real curve det Q = 0, solved by Newton on the bordered
+    Jacobian ``[[Q, Dx, s Cx], [2 (Dx)^T, -2 x^T M x, x^T C x], [c^T, 0, 0]]``
+    (nonsingular at a generic fold). One more solve with it gives the Jordan
+    vector y (``Q y = -D x``) and ``xi''`` of the fold, hence the Puiseux
+    expansion ``w = w_c + beta sqrt(xi_c - xi) + gamma (xi_c - xi)``,
+    ``beta = sqrt(2 / xi'')``, ``x = x_c + i beta sqrt(xi_c - xi) y``, which
+    predicts the points near xi_c on both sides; past xi_c both branches
+    ``s = s_c -+ beta sqrt(xi - xi_c)`` are continued on the imaginary axis.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ConvergenceError, InputError
+from .operators import OPTIONS_PREFIX, SolveFailure
+
+__all__ = ["TraceSettings", "ModeTracer"]
+
+log = logging.getLogger(__name__)
+
+_EPS = np.finfo(float).eps
+
+
+@dataclass(frozen=True)
+class TraceSettings:
+    """Numerical settings of the continuation (dimensionless).
+
+    Attributes
+    ----------
+    eta_target : float
+        Backward error every traced pair must meet.
+    max_newton : int
+        Corrector iterations per step.
+    mac_min : float
+        Smallest complex-symmetric MAC with the previous pair of an accepted step.
+    predictor_tol : float
+        Relative error of the predicted omega the step size aims at.
+    ep_ratio : float
+        ``Re w / |w|`` below which the exceptional point is solved for.
+    reuse_rate : float
+        A factorization is reused while it reduces the backward error by at
+        least this factor per iteration.
+    fallback_nev : int
+        Eigenpairs asked from the eigensolver fallback.
+    max_cuts : int
+        Step cuts (by 4 each) before a step is given up.
+    gap_fraction : float
+        A step may close the distance to the nearest other eigenvalue by at most
+        this fraction (at their estimated relative speed).
+    gap_floor : float
+        Relative distance below which two eigenvalues are let pass each other
+        (decoupled modes may cross exactly); the MAC then tells them apart.
+    krylov : int
+        Krylov dimension (solves) of the neighbour estimate at every step.
+    """
+
+    eta_target: float
+    max_newton: int = 8
+    mac_min: float = 0.9
+    predictor_tol: float = 1e-3
+    ep_ratio: float = 0.05
+    reuse_rate: float = 0.05
+    fallback_nev: int = 4
+    max_cuts: int = 12
+    gap_fraction: float = 0.5
+    gap_floor: float = 1e-6
+    krylov: int = 3
+
+
+@dataclass
+class _Point:
+    """An eigenpair of P(., xi) with its products (x of unit 2-norm, local rows)."""
+
+    xi: float
+    omega: complex
+    x: np.ndarray
+    Mx: np.ndarray
+    Cx: np.ndarray
+    residual: np.ndarray
+    m: complex  # x^T M x (no conjugate)
+    c: complex  # x^T C x
+    hm: float  # x^H M x
+    hc: float  # x^H C x
+    eta: float
+    h: float = np.inf  # next step size
+    nb: _Point | None = None  # the nearest other eigenpair, estimated
+
+    def gap_limit(self, fraction, floor) -> float:
+        """Largest step that closes the gap to the estimated neighbour by ``fraction``."""
+        if self.nb is None:
+            return np.inf
+        gap = max(abs(self.nb.omega - self.omega), floor * abs(self.omega))
+        speed = abs(self.nb.tangent - self.tangent)
+        return fraction * gap / speed if speed > 0 else np.inf
+
+    @property
+    def pprime(self) -> complex:
+        """``x^T P'(w) x = 2 w x^T M x + i xi x^T C x``."""
+        return 2 * self.omega * self.m + 1j * self.xi * self.c
+
+    @property
+    def tangent(self) -> complex:
+        """``d w / d xi = -i w x^T C x / x^T P'(w) x``."""
+        d = self.pprime
+        return -1j * self.omega * self.c / d if d != 0 else complex(np.inf)
+
+    @property
+    def ratio(self) -> float:
+        """``Re w / |w|``: 1 undamped, 0 on the imaginary axis."""
+        return abs(self.omega.real) / abs(self.omega) if self.omega != 0 else 0.0
+
+    @property
+    def indicator(self) -> float:
+        """``|x^T P' x| / (2 |w| x^H M x + xi x^H C x)`` in [0, 1]: 0 at an exceptional point."""
+        den = 2 * abs(self.omega) * self.hm + self.xi * self.hc
+        return abs(self.pprime) / den if den > 0 else 1.0
+
+    @property
+    def xi_c_estimate(self) -> float:
+        """Where ``Re w`` would vanish if ``(Re w)^2`` fell linearly: ``xi - Re w / (2 Re w')``."""
+        t = self.tangent
+        if not np.isfinite(t) or t.real >= 0:
+            return np.inf
+        return self.xi - self.omega.real / (2 * t.real)
+
+
+def _fold_ahead(pt: _Point, prev) -> float:
+    """Where ``|x^T P' x|^2`` (linear in xi near an exceptional point) would vanish, or inf."""
+    if prev is None:
+        return np.inf
+    a, b = abs(prev.pprime) ** 2, abs(pt.pprime) ** 2
+    if not b < a:
+        return np.inf
+    return pt.xi + b * (pt.xi - prev.xi) / (a - b)
+
+
+@dataclass
+class _EP:
+    """An exceptional point ``w_e = -i s`` with fold vector x and Jordan vector y (local, real).
+
+    ``orientation`` +1: the two real (axis) branches exist for xi > xi_e (a mode
+    becoming overdamped); -1: for xi < xi_e (two overdamped branches leaving
+    the axis as a complex pair). With ``d = orientation (xi - xi_e)``: on the axis
+    side (d > 0) ``s = s_e + sign beta sqrt(d) + g_s d``, ``x = x_e + sign beta
+    sqrt(d) y``, sign = -orientation for the branch whose s decreases with xi
+    ("slow"); on the complex side (d < 0) the Re w > 0 member is ``w = w_e + beta
+    sqrt(-d) + g_c (-d)``, ``x = x_e + i beta sqrt(-d) y``.
+    """
+
+    xi: float
+    s: float
+    x: np.ndarray
+    y: np.ndarray
+    beta: float
+    orientation: int
+    g_s: float
+    g_c: complex
+    approach: float  # |xi_e - xi| of the point it was solved from
+
+    @property
+    def omega(self) -> complex:
+        """``-i s_e``."""
+        return -1j * self.s
+
+    @property
+    def reach(self) -> float:
+        """|xi - xi_e| within which pairs are taken from the expansion.
+
+        There its next term is at most 1/20 of the half-distance ``beta sqrt(d)``
+        to the other branch (``|g_c| d <= beta sqrt(d) / 20``), and the branches
+        stay within ``1e-3 |w_e|`` of ``w_e`` (``beta sqrt(d) <= 1e-3 s``), so that no
+        eigenvalue of another mode can be mistaken for them unless it is that
+        close to the exceptional point itself. Farther out the pairs are
+        marched to, with the MAC test.
+        """
+        g = abs(self.g_c)
+        r = (0.05 * self.beta / g) ** 2 if g > 0 else np.inf
+        return float(min(r, (1e-3 * self.s / self.beta) ** 2, 0.01 * self.xi))
+
+
+@dataclass
+class _Walker:
+    """One branch followed along the grid.
+
+    ``kind`` "complex": the eigenvalue is ``pt.omega`` (Re > 0) if ``sign`` = +1, its
+    mirror ``-conj(pt.omega)`` if -1. "axis": on the imaginary axis, ``sign`` -1 for a
+    branch whose s = -Im w decreases with xi (slow), +1 increasing (fast). At an
+    exceptional point sign is kept with the meaning flipped: the Re > 0 member goes
+    with the slow axis branch, the mirror with the fast one, in both directions.
+    """
+
+    kind: str
+    sign: int
+    pt: _Point | None
+    prev: _Point | None = None
+    ep: _EP | None = None  # located ahead, not yet passed
+    tries: int = 0
+
+    def value(self, pt=None) -> complex:
+        """The eigenvalue this branch stands for at pt (default its current point)."""
+        w = (self.pt if pt is None else pt).omega
+        return -np.conj(w) if self.kind == "complex" and self.sign < 0 else w
+
+
+@dataclass
+class _Result:
+    omega: np.ndarray
+    eta: np.ndarray
+    partner: np.ndarray
+    partner_eta: np.ndarray
+    xi_c: float = np.nan
+    omega_c: complex = complex(np.nan, np.nan)
+    steps: int = 0
+    fallbacks: int = 0
+    exceptional_points: int = 0
+
+
+class _NearEP(Exception):
+    """Raised by the march when the exceptional point must be solved for; holds its state."""
+
+    def __init__(self, pt, prev):
+        super().__init__("near an exceptional point")
+        self.pt, self.prev = pt, prev
+
+
+class ModeTracer:
+    """Continuation of single modes of one family (see the module docstring).
+
+    Parameters
+    ----------
+    family : SparseFamily or DenseFamily
+    settings : TraceSettings
+
+    Collective on the family's communicator.
+    """
+
+    def __init__(self, family, settings: TraceSettings):
+        self.fam = family
+        self.cfg = settings
+        self._pep = None
+        self._u0 = None
+        self.steps = 0
+        self.fallbacks = 0
+        self.folds = 0
+
+    # ================================================================ pairs
+    def _evaluate(self, xi, x, guess, axis=False, fixed=False) -> _Point:
+        """The pair (w, x) at xi with its residual and backward error.
+
+        w is the Rayleigh root nearest ``guess`` (``guess`` itself if ``fixed``).
+        """
+        fam = self.fam
+        Mx, Cx, Kx = fam.apply(x)
+        m, c, k, xx, hm, hc = fam.sums(np.dot(x, Mx), np.dot(x, Cx), np.dot(x, Kx),
+                                       np.vdot(x, x).real, np.vdot(x, Mx).real,
+                                       np.vdot(x, Cx).real)
+        nx = np.sqrt(xx.real)
+        if not np.isfinite(nx) or nx == 0:
+            raise SolveFailure("the vector vanished")
+        x, Mx, Cx, Kx = x / nx, Mx / nx, Cx / nx, Kx / nx
+        m, c, k = m / xx.real, c / xx.real, k / xx.real
+        hm, hc = hm.real / xx.real, hc.real / xx.real
+        w = complex(guess) if fixed else _rayleigh(m, c, k, xi, guess)
+        if axis:
+            w = 1j * w.imag
+        r = (w * w) * Mx + (1j * w * xi) * Cx - Kx
+        rn = np.sqrt(fam.sums(np.vdot(r, r).real)[0].real)
+        eta = float(rn / fam.weight(w, xi))
+        return _Point(xi=float(xi), omega=complex(w), x=x, Mx=Mx, Cx=Cx, residual=r, m=m, c=c,
+                      hm=float(hm), hc=float(hc), eta=eta)
+
+    def _mac(self, a: _Point, b: _Point) -> float:
+        """Complex-symmetric MAC of two pairs (1 for a pair with itself, 0 for distinct)."""
+        xm, xc = self.fam.sums(np.dot(a.x, b.Mx), np.dot(a.x, b.Cx))
+        num = (a.omega + b.omega) * xm + 1j * 0.5 * (a.xi + b.xi) * xc
+        den = abs(a.pprime) * abs(b.pprime)
+        if den == 0:
+            return 0.0
+        return float(abs(num) ** 2 / den)
+
+    def _normalize(self, cvec, x):
+        d = self.fam.sums(np.dot(cvec, x))[0]
+        if d == 0 or not np.isfinite(d):
+            raise SolveFailure("the vector is orthogonal to the normalization")
+        return x / d
+
+    # ============================================================ corrector
+    def _correct(self, xi, omega, x, cvec, accept, axis=False):
+        """Newton on the bordered system from (omega, x) at xi; (point, None) or (None, why)."""
+        cfg, fam = self.cfg, self.fam
+        try:
+            x = self._normalize(cvec, np.asarray(x, complex))
+            if axis:
+                x = x.real.astype(complex)
+            cur = self._evaluate(xi, x, omega, axis)
+            fresh_next = True
+            sigma = None
+            for _ in range(cfg.max_newton + 1):
+                if cur.eta <= cfg.eta_target:
+                    why = accept(cur)
+                    return (cur, None) if why is None else (None, why)
+                fresh = fresh_next or sigma is None
+                if fresh:
+                    sigma = self._factor(cur.omega, xi)
+                    v = fam.solve((2 * sigma) * cur.Mx + (1j * xi) * cur.Cx)
+                else:
+                    v = cur.x - fam.solve(cur.residual)
+                v = self._normalize(cvec, v)
+                if axis:
+                    v = v.real.astype(complex)
+                guess = cur.omega
+                new = self._evaluate(xi, v, guess, axis)
+                rate = new.eta / cur.eta if cur.eta > 0 else 0.0
+                if not np.isfinite(new.eta):
+                    return None, "newton"
+                if fresh and rate > 0.5:
+                    return None, "newton"  # no contraction from a new factorization
+                fresh_next = rate > (0.1 if fresh else cfg.reuse_rate)
+                cur = new
+            return None, "newton"
+        except SolveFailure as exc:
+            log.debug("corrector at xi = %.6g: %s", xi, exc)
+            return None, "newton"
+
+    def _factor(self, omega, xi):
+        """Factorize P(omega, xi); an omega exact to roundoff (a zero pivot) is moved off."""
+        try:
+            self.fam.factor(omega, xi)
+            return omega
+        except SolveFailure:
+            moved = omega * (1 + 64 * _EPS * (1 - 1j))
+            self.fam.factor(moved, xi)
+            return moved
+
+    # ============================================================ predictor
+    def _predict(self, pt: _Point, prev, xi_new):
+        h = xi_new - pt.xi
+        t = pt.tangent
+        w = pt.omega + h * t
+        x = pt.x
+        if prev is not None:
+            hp = pt.xi - prev.xi
+            w = w + 0.5 * h * h * (t - prev.tangent) / hp
+            xp = self._normalize(np.conj(pt.x), prev.x)
+            x = pt.x + (h / hp) * (pt.x - xp)
+        return w, x
+
+    def _identity(self, ref: _Point, axis):
+        cfg = self.cfg
+
+        def accept(new: _Point):
+            if axis:
+                if new.omega.imag >= 0:
+                    return "axis-sign"
+            elif new.omega.real <= 1e-8 * abs(new.omega):
+                return "overshoot"  # on the axis, or the mirror image
+            if self._mac(ref, new) < cfg.mac_min:
+                return "identity"
+            return None
+
+        return accept
+
+    # ============================================================= fallback
+    def _fallback(self, xi, omega_p, ref_x, accept, axis=False, ref=None):
+        """Eigensolver at xi, shift at the prediction, initial space ref_x; polished pair.
+
+        Of the candidates that pass ``accept``, the one with the largest MAC with
+        ``ref`` (if given), else the one nearest the prediction, is polished by
+        the corrector. None if nothing qualifies.
+        """
+        from ..modes import PEPSolver
+
+        self.fallbacks += 1
+        problem = self.fam.qep(xi)
+        if self._pep is None:
+            self._pep = PEPSolver(problem, options_prefix=OPTIONS_PREFIX)
+        else:
+            self._pep.set_problem(problem)
+        v = self.fam.vec(ref_x)
+        try:
+            w, X = self._pep.solve(complex(omega_p), self.cfg.fallback_nev,
+                                   tol=max(self.cfg.eta_target, 1e-14), initial_space=[v])
+        except (ConvergenceError, InputError) as exc:
+            log.info("eigensolver fallback at xi = %.6g failed: %s", xi, exc)
+            return None
+        finally:
+            v.destroy()
+        cvec = np.conj(ref_x)
+        best, best_score = None, -np.inf
+        for j in np.argsort(np.abs(w - omega_p), kind="stable"):
+            try:
+                cand = self._evaluate(xi, self._normalize(cvec, X[:, j]), w[j], axis)
+            except SolveFailure:
+                continue
+            if accept(cand) is not None:
+                continue
+            score = self._mac(ref, cand) if ref is not None else -abs(w[j] - omega_p)
+            if score > best_score:
+                best, best_score = cand, score
+        if best is None:
+            return None
+        new, _ = self._correct(xi, best.omega, best.x, cvec, accept, axis)
+        return new
+
+    # ================================================================ march
+    def _start(self, omega0, x0):
+        cvec = np.conj(x0) / self.fam.sums(np.vdot(x0, x0).real)[0].real
+        pt, _ = self._correct(0.0, complex(omega0), x0, cvec, lambda p: None)
+        if pt is None:
+            raise ConvergenceError(f"the undamped mode at omega_0 = "
+                                   f"{omega0 * self.fam.frequency_unit:.6g} rad/s could not "
+                                   "be refined to the backward error asked")
+        t = pt.tangent
+        pt.h = 0.02 * abs(pt.omega) / abs(t) if t != 0 and np.isfinite(t) else np.inf
+        try:
+            self.fam.factor(pt.omega * (1 + 1e-8), 0.0)
+            pt.nb = self._neighbour(pt, None)
+        except SolveFailure:
+            pt.nb = None
+        return pt
+
+    def _start_vector(self):
+        """A fixed pseudo-random unit vector (local rows, the same for any layout)."""
+        if self._u0 is None:
+            fam = self.fam
+            r0, r1 = fam.rows
+            u = np.random.default_rng(fam.n).standard_normal(fam.n)
+            self._u0 = (u[r0:r1] / np.linalg.norm(u)).astype(complex)
+        return self._u0
+
+    def _neighbour(self, pt: _Point, seed):
+        """The eigenpair nearest pt besides pt itself, estimated; a _Point or None.
+
+        Arnoldi with the factorization in use (shift sigma near pt.omega) on
+        ``S u = P(sigma)^-1 P'(sigma) u`` (whose dominant eigenvalues are
+        ``-1 / (w_j - sigma)`` for the eigenvalues w_j nearest sigma), the component
+        along x removed before and after each product (oblique projector
+        ``x x^T P'(w) / x^T P'(w) x``), started from the previous estimate plus a
+        fixed pseudo-random vector (the same on every rank and layout); then
+        Rayleigh-Ritz of P on the Krylov space (a small quadratic eigenproblem).
+        The Ritz pair nearest pt.omega is the estimate. ``krylov`` solves, no
+        factorization.
+        """
+        fam = self.fam
+        if fam.shift is None or pt.indicator < self.cfg.ep_ratio:
+            return None  # near an exceptional point the neighbour is the partner branch
+        sigma = fam.shift
+        u = self._start_vector() if seed is None else self._start_vector() + seed.x
+        k = self.cfg.krylov
+        V = np.empty((len(u), k), complex)
+        try:
+            for j in range(k):
+                Mu, Cu, _ = fam.apply(u)
+                xmu, xcu = fam.sums(np.dot(pt.x, Mu), np.dot(pt.x, Cu))
+                a = (2 * pt.omega * xmu + 1j * pt.xi * xcu) / pt.pprime
+                v = fam.solve((2 * sigma) * (Mu - a * pt.Mx) + (1j * pt.xi) * (Cu - a * pt.Cx))
+                # x^T P' v from (M x).v and (C x).v: M and C are symmetric
+                mv, cv = fam.sums(np.dot(pt.Mx, v), np.dot(pt.Cx, v))
+                v = v - ((2 * pt.omega * mv + 1j * pt.xi * cv) / pt.pprime) * pt.x
+                if j:
+                    for _ in range(2):  # classical Gram-Schmidt, twice
+                        v = v - V[:, :j] @ _allsum(fam, V[:, :j].conj().T @ v)
+                nv = np.sqrt(_allsum(fam, np.vdot(v, v).real))
+                if not nv > 0:
+                    k = j
+                    break
+                u = V[:, j] = v / nv
+            if k == 0:
+                return None
+            V = V[:, :k]
+            MV, CV, KV = (np.column_stack(a) for a in
+                          zip(*(fam.apply(V[:, i]) for i in range(k)), strict=True))
+            Mp, Cp, Kp = (_allsum(fam, V.T @ A) for A in (MV, CV, KV))
+            # z^2 Mp + i z xi Cp - Kp = 0 as a 2k companion matrix
+            L = np.zeros((2 * k, 2 * k), complex)
+            L[:k, k:] = np.eye(k)
+            L[k:, :k] = np.linalg.solve(Mp, Kp)
+            L[k:, k:] = np.linalg.solve(Mp, -1j * pt.xi * Cp)
+            z, Y = np.linalg.eig(L)
+        except (SolveFailure, np.linalg.LinAlgError, ValueError):
+            return None
+        ok = np.isfinite(z) & (np.abs(z - pt.omega) > 1e-8 * abs(pt.omega))
+        if not np.any(ok):
+            return None
+        j = int(np.flatnonzero(ok)[np.argmin(np.abs(z[ok] - pt.omega))])
+        try:
+            nb = self._evaluate(pt.xi, V @ Y[:k, j], z[j])
+        except SolveFailure:
+            return None
+        if abs(nb.omega - pt.omega) <= 1e-8 * abs(pt.omega):
+            return None
+        return nb
+
+    def _adapt(self, new: _Point, old: _Point, h, omega_p, order):
+        """Next step size from the predictor error just seen.
+
+        It aims at ``predictor_tol |w|`` and at most a tenth of the distance to the
+        nearest other eigenvalue (estimated at the previous point).
+        """
+        err = abs(new.omega - omega_p)
+        want = self.cfg.predictor_tol * abs(new.omega)
+        if old.nb is not None:
+            want = min(want, 0.1 * max(abs(old.nb.omega - old.omega),
+                                       self.cfg.gap_floor * abs(old.omega)))
+        f = 4.0 if err == 0 else (want / err) ** (1.0 / (order + 1))
+        base = old.h if np.isfinite(old.h) else h
+        new.h = float(np.clip(h * f, 0.3 * h, 2 * max(h, base)))
+
+    def _march(self, pt: _Point, prev, g, axis=False, threshold=None, xi_e=None):
+        """Steps from pt to xi = g; returns (point at g, previous point).
+
+        ``threshold``: raise _NearEP when an exceptional point is ahead and close
+        (``Re w / |w|`` resp. the axis indicator below it); ``xi_e``: the one ahead
+        is known, steps stay below it.
+        """
+        cfg = self.cfg
+        cuts = 0
+        while pt.xi < g:
+            ahead = xi_e
+            if ahead is None:
+                ahead = _fold_ahead(pt, prev) if axis else pt.xi_c_estimate
+                closeness = pt.indicator if axis else pt.ratio
+                if threshold is not None and np.isfinite(ahead) and closeness < threshold:
+                    raise _NearEP(pt, prev)
+                near_fold = np.isfinite(ahead) and threshold is not None and \
+                    closeness < 4 * threshold
+            else:
+                near_fold = True
+            remaining = g - pt.xi
+            h = min(pt.h, pt.gap_limit(cfg.gap_fraction, cfg.gap_floor), remaining)
+            if remaining <= 1.25 * h:
+                h = remaining
+            if ahead < pt.xi + h:
+                h = min(h, 0.5 * (ahead - pt.xi))
+            xi_new = pt.xi + h if h < remaining else g
+            omega_p, x_p = self._predict(pt, prev, xi_new)
+            if axis:
+                omega_p = 1j * omega_p.imag
+            accept = self._identity(pt, axis)
+            lus = self.fam.factorizations
+            new, why = self._correct(xi_new, omega_p, x_p, np.conj(pt.x), accept, axis)
+            if new is None and why == "newton" and not near_fold:
+                # Newton failed: ask the eigensolver; a failed identity test (the vector
+                # turned too far, or the pair left its side) is answered by a shorter step
+                new = self._fallback(xi_new, omega_p, pt.x, accept, axis, ref=pt)
+            if new is None:
+                cuts += 1
+                pt.h = h / 4
+                if cuts > cfg.max_cuts or pt.h <= 1e-12 * max(pt.xi, h):
+                    raise ConvergenceError(
+                        f"continuation stalled at xi = {self._si_xi(pt.xi):.6g} s, omega = "
+                        f"{pt.omega * self.fam.frequency_unit:.6g} rad/s ({why}): no step "
+                        f"down to {pt.h / max(pt.xi, h):.1e} relative was accepted")
+                continue
+            cuts = 0
+            self.steps += 1
+            self._adapt(new, pt, h, omega_p, 1 if prev is None else 2)
+            if self.fam.factorizations > lus:
+                new.nb = self._neighbour(new, pt.nb)
+            elif pt.nb is not None:  # no new factorization: carry the estimate along
+                new.nb = _carried(pt.nb, h)
+            prev, pt = pt, new
+        return pt, prev
+
+    def _si_xi(self, xi):
+        return xi / self.fam.frequency_unit
+
+    # ==================================================== exceptional point
+    def _fold(self, pt: _Point, estimate, orientation, member):
+        """Newton on the exceptional-point system from pt; an _EP, or None.
+
+        ``orientation`` +1 when pt is a complex pair heading for the axis, -1 when it
+        is an axis pair whose branch meets another (see :class:`_EP`); ``member``
+        ("complex", "slow", "fast") is pt's branch.
+        """
+        fam = self.fam
+        self.folds += 1
+        if orientation > 0:
+            xx = fam.sums(np.dot(pt.x, pt.x))[0]
+            x = (pt.x * np.exp(-0.5j * np.angle(xx))).real
+        else:
+            x = pt.x.real.copy()
+        s = -pt.omega.imag
+        span = max(pt.xi, 1e-300)
+        xi = float(np.clip(estimate, pt.xi, pt.xi + 0.5 * span)) if np.isfinite(estimate) \
+            else pt.xi
+        c = x / fam.sums(np.dot(x, x))[0].real
+        c_full = fam.gather(c)
+        prev_size = np.inf
+        converged = False
+        try:
+            for it in range(30):
+                Mx, Cx, Kx = (a.real for a in fam.apply(x.astype(complex)))
+                Dx = xi * Cx - 2 * s * Mx
+                Qx = -s * s * Mx + s * xi * Cx - Kx
+                xMx, xCx, xDx, cx, xn = (v.real for v in fam.sums(
+                    np.dot(x, Mx), np.dot(x, Cx), np.dot(x, Dx), np.dot(c, x), np.dot(x, x)))
+                rows = np.vstack([2 * fam.gather(Dx), c_full])
+                corner = [[-2 * xMx, xCx], [0.0, 0.0]]
+                dz, db = fam.fold_solve(s, xi, np.column_stack([Dx, s * Cx]), rows, corner,
+                                        -Qx, [-xDx, -(cx - 1)])
+                dxn = np.sqrt(fam.sums(np.dot(dz, dz))[0].real / xn)
+                size = max(abs(db[0]) / s, abs(db[1]) / xi, dxn)
+                x, s, xi = x + dz, s + db[0], xi + db[1]
+                if not (np.isfinite(size) and s > 0 and xi > 0):
+                    return None
+                if size <= 1e-13 or (size <= 1e-8 and size >= 0.25 * prev_size):
+                    converged = True  # quadratic convergence ended at roundoff level
+                    break
+                if it >= 6 and size > 0.5 * prev_size:
+                    return None  # no quadratic convergence: not a regular fold here
+                prev_size = size
+            if not converged:
+                return None
+            # the Jordan vector y (Q y = -D x, c^T y = 0) and xi'' from one more solve
+            Mx, Cx, Kx = (a.real for a in fam.apply(x.astype(complex)))
+            Dx = xi * Cx - 2 * s * Mx
+            xMx, xCx, xn = (v.real for v in fam.sums(np.dot(x, Mx), np.dot(x, Cx),
+                                                     np.dot(x, x)))
+            zx, zb = fam.fold_solve(s, xi, np.column_stack([Dx, s * Cx]),
+                                    np.vstack([2 * fam.gather(Dx), c_full]),
+                                    [[-2 * xMx, xCx], [0.0, 0.0]], np.zeros_like(x),
+                                    [1.0, 0.0])
+        except SolveFailure as exc:
+            log.info("exceptional-point Newton failed: %s", exc)
+            return None
+        z_s = zb[0]
+        if z_s == 0 or xCx <= 0:
+            return None
+        xi2 = -1.0 / (z_s * s * xCx)
+        if not xi2 * orientation > 0:
+            return None  # the real branches open the other way: not the point ahead
+        nx = np.sqrt(xn)
+        x, y = x / nx, (zx / z_s) / nx
+        beta = float(np.sqrt(2.0 / abs(xi2)))
+        delta = xi - pt.xi
+        we = -1j * s
+        if delta < -1e-9 * xi or \
+                abs(pt.omega - we) > 3 * beta * np.sqrt(max(delta, 0.0)) + 1e-6 * s:
+            return None  # not the point this branch is heading for
+        g_c, g_s = 0j, 0.0
+        if delta > 0:
+            if orientation > 0:
+                g_c = (pt.omega - we - beta * np.sqrt(delta)) / delta
+                g_s = g_c.imag
+            else:
+                sgn = -orientation if member == "slow" else orientation
+                g_s = (-pt.omega.imag - s - sgn * beta * np.sqrt(delta)) / delta
+                g_c = 1j * g_s
+        return _EP(xi=float(xi), s=float(s), x=x, y=y, beta=beta, orientation=orientation,
+                   g_s=float(g_s), g_c=complex(g_c), approach=max(delta, 0.0))
+
+    def _near(self, ep: _EP, xi, member):
+        """A pair near the exceptional point by its expansion (member: complex, slow, fast)."""
+        d = ep.orientation * (xi - ep.xi)
+        if member == "complex":
+            r = np.sqrt(max(-d, 0.0))
+            omega_p = ep.omega + ep.beta * r + ep.g_c * max(-d, 0.0)
+            x_p = ep.x + 1j * ep.beta * r * ep.y
+        else:
+            r = np.sqrt(max(d, 0.0))
+            sgn = -ep.orientation if member == "slow" else ep.orientation
+            omega_p = -1j * (ep.s + sgn * ep.beta * r + ep.g_s * max(d, 0.0))
+            x_p = ep.x + sgn * ep.beta * r * ep.y
+        sep = ep.beta * r
+        axis = member != "complex"
+        x_p = np.asarray(x_p, complex)
+        cvec = np.conj(x_p) / self.fam.sums(np.vdot(x_p, x_p).real)[0].real
+
+        def accept(new: _Point):
+            if not axis and new.omega.real <= 0:
+                return "overshoot"
+            if abs(new.omega - omega_p) > 0.25 * sep:
+                return "identity"
+            return None
+
+        new, why = self._correct(xi, omega_p, x_p, cvec, accept, axis)
+        if new is None:
+            new = self._fallback(xi, omega_p, x_p, accept, axis)
+        if new is None:
+            raise ConvergenceError(
+                f"no eigenpair found near the exceptional point at xi = "
+                f"{self._si_xi(xi):.6g} s (xi_e = {self._si_xi(ep.xi):.6g} s, omega_e = "
+                f"{ep.omega * self.fam.frequency_unit:.6g} rad/s, {member} branch)")
+        new.h = max(abs(d), 1e-12 * ep.xi)
+        new.nb = self._neighbour(new, None)
+        return new
+
+    # ================================================================= walk
+    @staticmethod
+    def _member(w: _Walker) -> str:
+        if w.kind == "complex":
+            return "complex"
+        return "slow" if w.sign > 0 else "fast"
+
+    def _walk(self, w: _Walker, g):
+        """Advance the branch to xi = g through any exceptional point.
+
+        Returns (pair at g, the first exceptional point reached or passed in this
+        call whose axis branches lie beyond it, or None).
+        """
+        reached = None
+        while True:
+            ep = w.ep
+            if ep is not None:
+                snap = 16 * _EPS * ep.xi
+                if g < ep.xi - snap:  # still before it
+                    if ep.xi - g <= ep.reach:
+                        w.pt, w.prev = self._near(ep, g, self._member(w)), None
+                    else:
+                        w.pt, w.prev = self._march(w.pt, w.prev, g, axis=w.kind == "axis",
+                                                   xi_e=ep.xi)
+                    return w.pt, reached
+                if ep.orientation > 0 and reached is None:
+                    reached = ep
+                if abs(g - ep.xi) <= snap:  # on it: the double eigenvalue
+                    return self._evaluate(g, ep.x.astype(complex), ep.omega, axis=True,
+                                          fixed=True), reached
+                w.kind = "axis" if w.kind == "complex" else "complex"
+                first = min(g, ep.xi + ep.reach)
+                w.pt, w.prev, w.ep, w.tries = self._near(ep, first, self._member(w)), None, \
+                    None, 0
+                continue
+            if w.pt.xi >= g:
+                return w.pt, reached
+            axis = w.kind == "axis"
+            try:
+                w.pt, w.prev = self._march(w.pt, w.prev, g, axis=axis,
+                                           threshold=self.cfg.ep_ratio / 4 ** w.tries)
+                return w.pt, reached
+            except _NearEP as near:
+                w.pt, w.prev = near.pt, near.prev
+                estimate = _fold_ahead(w.pt, w.prev) if axis else w.pt.xi_c_estimate
+                ep = self._fold(w.pt, estimate, -1 if axis else 1, self._member(w))
+                if ep is None:
+                    w.tries += 1
+                    if w.tries > 3:
+                        raise ConvergenceError(
+                            f"an exceptional point ahead of xi = {self._si_xi(w.pt.xi):.6g} s "
+                            f"(omega = {w.value() * self.fam.frequency_unit:.6g} rad/s) could "
+                            "not be located: Newton on its conditions failed") from None
+                    continue
+                w.ep = ep
+
+    # ================================================================ trace
+    def trace(self, omega0, x0, grid) -> _Result:
+        """Trace the mode starting at the undamped pair (omega0, x0) over the xi grid.
+
+        Parameters
+        ----------
+        omega0 : float
+            Undamped frequency (problem units), > 0.
+        x0 : (n_local,) ndarray
+            Its eigenvector (local rows).
+        grid : (n_xi,) ndarray
+            Increasing damping times (problem units), >= 0.
+
+        Returns
+        -------
+        _Result (problem units): the branch from omega0 and, past its critical
+        damping, the other overdamped branch.
+        """
+        n_xi = len(grid)
+        nan = complex(np.nan, np.nan)
+        res = _Result(omega=np.full(n_xi, nan), eta=np.full(n_xi, np.nan),
+                      partner=np.full(n_xi, nan), partner_eta=np.full(n_xi, np.nan))
+        steps0, fall0, folds0 = self.steps, self.fallbacks, self.folds
+        main = _Walker("complex", +1, self._start(omega0, np.asarray(x0, complex)))
+        partner = None
+        for i, g in enumerate(grid):
+            pair, ep = self._walk(main, g)
+            res.omega[i], res.eta[i] = main.value(pair), pair.eta
+            if ep is not None and partner is None:
+                res.xi_c, res.omega_c = ep.xi, ep.omega
+                partner = _Walker("complex", -1, None, ep=ep)
+            if partner is not None:
+                pair, _ = self._walk(partner, g)
+                res.partner[i], res.partner_eta[i] = partner.value(pair), pair.eta
+        res.steps, res.fallbacks = self.steps - steps0, self.fallbacks - fall0
+        res.exceptional_points = self.folds - folds0
+        return res
+
+    def destroy(self):
+        """Free the eigensolver of the fallback."""
+        if self._pep is not None:
+            self._pep.destroy()
+            self._pep = None
+
+
+def _allsum(fam, a):
+    """Sum of a small local array over the family's ranks."""
+    return fam.mpi.allreduce(a) if fam.mpi.size > 1 else a
+
+
+def _carried(nb: _Point, h) -> _Point:
+    """A neighbour estimate moved along its tangent by h (no new solve)."""
+    moved = _Point(**{**nb.__dict__, "nb": None})
+    moved.omega = nb.omega + h * nb.tangent
+    moved.xi = nb.xi + h
+    return moved
+
+
+def _rayleigh(m, c, k, xi, guess) -> complex:
+    """Root nearest ``guess`` of ``m z^2 + i xi c z - k = 0`` (guess if m vanishes).
+
+    The root of larger modulus comes from the sign that does not cancel, the other
+    from the product of the roots, ``-k / m``: the slow overdamped root is tiny
+    beside ``xi c / m`` and the textbook formula would lose its digits.
+    """
+    scale = abs(m) * abs(guess) ** 2 + abs(xi * c) * abs(guess) + abs(k)
+    if scale == 0 or abs(m) * abs(guess) ** 2 <= 1e-8 * scale:
+        return complex(guess)
+    b = 1j * xi * c
+    disc = np.sqrt(b * b + 4 * m * k)
+    q = -0.5 * (b + disc if abs(b + disc) >= abs(b - disc) else b - disc)
+    if q == 0:
+        return complex(guess)
+    roots = (q / m, -k / q)
+    return complex(min(roots, key=lambda z: abs(z - guess)))

@@ -1,0 +1,391 @@
+"""trace_modes: mode trajectories in xi and critical damping, against exact answers.
+
+References (PHYSICS.md sections 5 and 9):
+- proportional damping B = xi K: the roots -i xi w0^2 / 2 +- w0 sqrt(1 - (xi w0 / 2)^2),
+  xi_c = 2 / w0, both overdamped roots past it;
+- the commuting chain M = I, K = T, C = T^2: w^2 + i xi lam^2 w - lam = 0 per eigenvalue
+  lam of T, xi_c = 2 / w0^3, w_c = -i w0;
+- contact damping: an independent dense solve (scipy, the real companion pencil) at
+  every grid point.
+"""
+
+import functools
+import pathlib
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+import granslepc
+from granslepc import InputError, QuadraticEigenproblem, Trajectories, trace_modes
+from granslepc.continuation.trajectories import ARRAY_KEYS
+from granslepc.model import Damping, LinearModel
+
+DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
+EPS = np.finfo(float).eps
+#: Every traced pair has backward error <= tol / 100 = 1e-12 (tol = 1e-10, the default);
+#: its eigenvalue is then within kappa * 1e-12 of the exact one, kappa <= 1e2 along
+#: these paths except near an exceptional point, where kappa ~ (xi_c / |xi - xi_c|)^(1/2)
+#: (<= 1e3 on the grids below, whose points stay >= 1e-6 xi_c away from any xi_c).
+PATH_RTOL = 1e-9
+
+
+@functools.cache
+def _model(n, friction, damping):
+    pack = granslepc.Packing.load(str(DATA / f"packing_N{n}.h5"))
+    return LinearModel.from_packing(pack, friction=friction, damping=Damping(damping, 0.0))
+
+
+@functools.cache
+def _undamped(n, friction):
+    """omega_0 (rad/s) ascending and the eigenvectors, by scipy's dense eigh of (K, M)."""
+    model = _model(n, friction, "contact")
+    M, _, K = model.to_scipy()
+    w2, X = sla.eigh(K.toarray(), M.toarray())
+    return np.sqrt(w2) * model.frequency_unit, X
+
+
+def _companion_eigvals(M, B, K):
+    """All 2n eigenvalues omega of (omega^2 M + i omega B - K) by scipy (lambda = -i omega)."""
+    n = M.shape[0]
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-K, -B]])
+    E = np.block([[np.eye(n), np.zeros((n, n))], [np.zeros((n, n)), M]])
+    return 1j * sla.eigvals(A, E)
+
+
+def _dense_spectrum(model, xi):
+    """All eigenvalues (rad/s) of a LinearModel at xi (s), by scipy, not granslepc's solvers."""
+    M, B, K = (A.toarray() for A in model.with_xi(xi).to_scipy())
+    return _companion_eigvals(M, B, K) * model.frequency_unit
+
+
+def _proportional_roots(w0, xi):
+    """(traced, partner) of PHYSICS.md 5 for w0 (rad/s, > 0) at xi (s): the Re > 0 root below
+    2 / w0; past it the slow (traced) and the fast (partner) roots on the imaginary axis."""
+    q = xi * w0 / 2
+    under = -1j * xi * w0**2 / 2 + w0 * np.sqrt(np.clip(1 - q * q, 0, None))
+    r = w0 * np.sqrt(np.clip(q * q - 1, 0, None))
+    slow, fast = -1j * (xi * w0**2 / 2 - r), -1j * (xi * w0**2 / 2 + r)
+    return np.where(q < 1, under, slow), np.where(q < 1, np.nan, fast)
+
+
+# ------------------------------------------------------------------ proportional
+def _check_proportional(tr, w0_ref):
+    """tr against PHYSICS.md 5 with the reference omega_0 (independent eigh)."""
+    w0 = np.abs(tr.omega_n0)
+    np.testing.assert_allclose(w0, w0_ref, rtol=1e-11)
+    xi = tr.xi[:, None]
+    traced, partner = _proportional_roots(w0_ref[None, :], xi)
+    mirror = tr.omega_n0 < 0
+    # mirror columns hold -conj of the traced root below xi_c and the fast root past it
+    traced = np.where(mirror[None, :], np.where(np.isnan(partner), -np.conj(traced), partner),
+                      traced)
+    partner = np.where(mirror[None, :], np.where(np.isnan(partner), np.nan,
+                                                 _proportional_roots(w0_ref[None, :], xi)[0]),
+                       partner)
+    err = np.abs(tr.omega - traced) / w0_ref
+    assert np.nanmax(err) <= PATH_RTOL, np.nanmax(err)
+    assert not np.any(np.isnan(tr.omega))
+    past = ~np.isnan(partner)
+    np.testing.assert_array_equal(past, ~np.isnan(tr.partner))
+    perr = np.abs(tr.partner[past] - partner[past]) / np.broadcast_to(w0_ref, past.shape)[past]
+    assert perr.max() <= PATH_RTOL
+    # past xi_c both branches are on the imaginary axis: one rising towards 0, one falling
+    assert np.all(tr.omega[past].real == 0) and np.all(tr.partner[past].real == 0)
+    # the critical damping: xi_c = 2 / w0 to 1e-6 (it is solved for, far better in fact)
+    reached = np.isfinite(tr.xi_c)
+    np.testing.assert_array_less(np.abs(tr.xi_c[reached] * w0_ref[reached] / 2 - 1), 1e-6)
+    np.testing.assert_allclose(tr.omega_c[reached], -1j * w0_ref[reached], rtol=1e-6)
+    assert np.all(tr.backward_error <= 1e-12)
+    assert np.nanmax(tr.partner_backward_error) <= 1e-12
+    # the proportional prediction alongside is exact here
+    assert np.nanmax(tr.departure) <= PATH_RTOL
+    assert np.nanmax(np.abs(tr.xi_c_departure)) <= 1e-6
+    assert np.nanmax(np.abs(tr.circle_departure)) <= 1e-8
+    return reached
+
+
+def test_proportional_n14_all_modes():
+    """Every mode of N = 14 frictionless (84 trajectories) through its xi_c, proportional."""
+    model = _model(14, "slip", "proportional")
+    w0, _ = _undamped(14, "slip")
+    xi = np.linspace(0.0, 1.1 * 2 / w0[0], 37)  # through every xi_c
+    tr = trace_modes(model, xi, start="all")
+    assert tr.omega.shape == (37, 84) and tr.damping_model == "proportional"
+    w0_cols = np.concatenate([w0, w0])
+    reached = _check_proportional(tr, w0_cols)
+    assert reached.all()
+
+
+def test_proportional_n14_stick_and_n400_sparse():
+    """Frictional N = 14 (dense path) and N = 400 frictionless (MUMPS) modes, proportional."""
+    w0, _ = _undamped(14, "stick")
+    xi = np.linspace(0.0, 5.1 / w0[20], 21)  # no point within 1e-6 of any xi_c
+    tr = trace_modes(_model(14, "stick", "proportional"), xi, start=w0[[0, 20, 60]])
+    assert tr.method == "continuation:dense"
+    assert _check_proportional(tr, w0[[0, 20, 60]])[1:].all()
+
+    w0, _ = _undamped(400, "slip")
+    starts = [6.5e3, 15e3]
+    idx = [int(np.argmin(np.abs(w0 - s))) for s in starts]
+    xi = np.linspace(2e-5, 1.5 * 2 / w0[idx[0]], 16)  # a grid starting above 0
+    tr = trace_modes(_model(400, "slip", "proportional"), xi, start=starts)
+    assert tr.method == "continuation:mumps"
+    assert _check_proportional(tr, w0[idx]).all()
+
+
+# ------------------------------------------------------------- commuting chain
+def _chain(n=8):
+    T = sp.diags([-np.ones(n - 1), 2 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1]).tocsr()
+    return sp.identity(n, format="csr"), (T @ T).tocsr(), T
+
+
+@pytest.mark.parametrize("method", ["dense", "mumps"])
+def test_commuting_chain_exact(method):
+    """M = I, K = T, C = T^2: w^2 + i xi lam^2 w - lam = 0, xi_c = 2 / w0^3, w_c = -i w0."""
+    M, C, K = _chain()
+    problem = QuadraticEigenproblem.from_matrices(M, C, K)
+    lam = np.linalg.eigvalsh(K.toarray())
+    w0 = np.sqrt(lam)
+    xi_c = 2 / w0**3
+    xi = np.concatenate([[0.0], np.geomspace(0.2 * xi_c.min(), 1.5 * xi_c.max(), 40)])
+    tr = trace_modes(problem, xi, start=w0, method=method)
+    assert tr.damping_model == "matrix"
+    np.testing.assert_allclose(tr.xi_c, xi_c, rtol=1e-10)
+    np.testing.assert_allclose(tr.omega_c, -1j * w0, rtol=1e-10)
+    for j, lj in enumerate(lam):
+        b = xi * lj * lj
+        disc = np.sqrt((b * b - 4 * lj).astype(complex))
+        roots = np.stack([(-1j * b + 1j * disc) / 2, (-1j * b - 1j * disc) / 2], axis=1)
+        # below xi_c the root with Re > 0; past it the slow (|w| smaller) and the fast one
+        under = xi < xi_c[j]
+        r_under = np.where(roots[:, 0].real > 0, roots[:, 0], roots[:, 1])
+        slow = np.where(np.abs(roots[:, 0]) < np.abs(roots[:, 1]), roots[:, 0], roots[:, 1])
+        fast = np.where(np.abs(roots[:, 0]) < np.abs(roots[:, 1]), roots[:, 1], roots[:, 0])
+        want = np.where(under, r_under, slow)
+        assert np.max(np.abs(tr.omega[:, j] - want) / w0[j]) <= PATH_RTOL
+        assert np.max(np.abs(tr.partner[~under, j] - fast[~under]) / w0[j]) <= PATH_RTOL
+        assert np.all(np.isnan(tr.partner[under, j]))
+
+
+def test_grid_point_on_the_exceptional_point():
+    """A grid point on the computed xi_c gives the double eigenvalue for both branches
+    (determined to sqrt(eps) only, 1.5e-8 relative, like any defective eigenvalue)."""
+    M, C, K = _chain()
+    problem = QuadraticEigenproblem.from_matrices(M, C, K)
+    w0 = np.sqrt(np.linalg.eigvalsh(K.toarray()))
+    first = trace_modes(problem, [0.0, 3 / w0[3] ** 3], start=[w0[3]])
+    xi_c = first.xi_c[0]
+    tr = trace_modes(problem, [0.0, 0.5 * xi_c, xi_c, 1.2 * xi_c], start=[w0[3]])
+    assert tr.xi_c[0] == pytest.approx(xi_c, rel=16 * EPS)
+    assert tr.omega[2, 0] == tr.partner[2, 0] == tr.omega_c[0]
+    assert abs(tr.omega_c[0] + 1j * w0[3]) <= 1e-12 * w0[3]
+    assert np.isnan(tr.partner[1, 0]) and np.isfinite(tr.partner[3, 0])
+
+
+# -------------------------------------------------------------- contact damping
+@functools.cache
+def _contact_all():
+    model = _model(14, "slip", "contact")
+    w0, _ = _undamped(14, "slip")
+    xi = np.linspace(0.0, 1.3 * 2 / w0[0], 60)
+    return model, trace_modes(model, xi, start="all")
+
+
+@pytest.mark.slow
+def test_contact_n14_all_trajectories_are_eigenvalues_without_swaps():
+    """All 84 trajectories of the paper's Fig. 3 (N = 14, contact damping): at every grid
+    point each traced value is an eigenvalue of an independent dense solve, and the 84
+    values are the whole spectrum, each once (a swapped branch would list one twice)."""
+    model, tr = _contact_all()
+    assert tr.omega.shape == (60, 84)
+    assert np.all(np.isfinite(tr.xi_c))  # every mode critically damped within the grid
+    assert not np.any(np.isnan(tr.omega))
+    for i, xi in enumerate(tr.xi):
+        dense = _dense_spectrum(model, xi)
+        d = np.abs(tr.omega[i][:, None] - dense[None, :])
+        nearest = np.argmin(d, axis=1)
+        err = d[np.arange(84), nearest] / np.abs(dense[nearest])
+        assert err.max() <= PATH_RTOL, (i, err.max())
+        assert len(np.unique(nearest)) == 84, f"a branch was traced twice at xi = {xi:.3e}"
+    assert tr.backward_error.max() <= 1e-12
+    # each mode's partner is its own other branch: at xi_c both are omega_c
+    j = int(np.argmin(np.abs(tr.xi - tr.xi_c[0])))
+    assert abs(tr.omega[j, 0] - tr.omega_c[0]) <= 0.2 * abs(tr.omega_c[0])
+
+
+@pytest.mark.slow
+def test_coalescence_at_reported_xi_c():
+    """Just below xi_c two eigenvalues (a mirror pair) lie off the axis near omega_c; just
+    above, both are on it: the pair really coalesces at the reported xi_c."""
+    model, tr = _contact_all()
+    for j in (0, 20, 41):
+        xi_c, wc = tr.xi_c[j], tr.omega_c[j]
+        assert wc.real == 0 and wc.imag < 0
+        for side in (-1, 1):
+            w = _dense_spectrum(model, xi_c * (1 + side * 1e-6))
+            near = w[np.argsort(np.abs(w - wc))[:3]]
+            # the pair splits like sqrt(|xi - xi_c|): ~1e-3 |w_c| at 1e-6 xi_c
+            assert np.all(np.abs(near[:2] - wc) <= 1e-2 * abs(wc))
+            assert np.abs(near[2] - wc) > 3 * np.abs(near[1] - wc)
+            if side < 0:
+                assert np.all(np.abs(near[:2].real) > 1e-6 * abs(wc))
+                assert abs(near[0] + np.conj(near[1])) <= 1e-9 * abs(wc)  # mirror images
+            else:
+                assert np.all(near[:2].real == 0)
+
+
+# ----------------------------------------------------------------- near-crossing
+def _rotated_diagonal(lam, c, seed=3):
+    """M = I, K = Q diag(lam) Q^T, C = Q diag(c) Q^T, Q a random orthogonal matrix: decoupled
+    modes with dense eigenvectors; mode j obeys w^2 + i xi c_j w - lam_j = 0."""
+    Q, _ = np.linalg.qr(np.random.default_rng(seed).standard_normal((len(lam), len(lam))))
+    K = Q @ np.diag(lam) @ Q.T
+    C = Q @ np.diag(c) @ Q.T
+    return QuadraticEigenproblem.from_matrices(np.eye(len(lam)), 0.5 * (C + C.T),
+                                               0.5 * (K + K.T))
+
+
+def _scalar_root(lam, c, xi, branch):
+    """Root of w^2 + i xi c w - lam = 0: "under" (Re > 0), "slow" or "fast" on the axis."""
+    b = xi * c
+    disc = np.sqrt((4 * lam - b * b).astype(complex))
+    if branch == "under":
+        return (-1j * b + disc) / 2
+    r = np.sqrt(np.clip(b * b - 4 * lam, 0, None))
+    return -1j * (b - r) / 2 if branch == "slow" else -1j * (b + r) / 2
+
+
+def test_near_crossing_without_swap():
+    """Decoupled modes in a rotated basis (dense eigenvectors), closer than the step:
+    modes 0 and 1 stay within 1e-4 of each other over the whole path while each moves ~5e-2
+    per grid step; the fast overdamped branches of modes 2 and 3 cross each other exactly
+    between two grid points. Each trajectory stays on its own exact root."""
+    lam = np.array([1.0, 1.0002, 0.25, 0.01, 6.0])
+    c = np.array([1.0, 1.0001, 1.2, 1.0, 0.5])
+    problem = _rotated_diagonal(lam, c)
+    xi = np.linspace(0.0, 1.93, 39)  # no grid point within 1e-6 of an xi_c
+    traced = [0, 1, 2, 3]
+    tr = trace_modes(problem, xi, start=np.sqrt(lam[traced]))
+    # the near pair is closer than the step: gap << motion per grid step
+    w_a = _scalar_root(lam[0], c[0], xi, "under")
+    w_b = _scalar_root(lam[1], c[1], xi, "under")
+    assert np.max(np.abs(w_a - w_b)) < 0.01 * np.min(np.abs(np.diff(w_a)))
+    # the two fast branches cross between grid points (their order changes)
+    past = xi > 2 * np.sqrt(lam[2]) / c[2]
+    s2 = -_scalar_root(lam[2], c[2], xi[past], "fast").imag
+    s3 = -_scalar_root(lam[3], c[3], xi[past], "fast").imag
+    assert s2[0] < s3[0] and s2[-1] > s3[-1]
+    for col, j in enumerate(traced):
+        xc = 2 * np.sqrt(lam[j]) / c[j]
+        under = xi < xc
+        want = np.where(under, _scalar_root(lam[j], c[j], xi, "under"),
+                        _scalar_root(lam[j], c[j], xi, "slow"))
+        err = np.abs(tr.omega[:, col] - want) / np.sqrt(lam[j])
+        assert err.max() <= PATH_RTOL, (col, err.max())
+        fast = _scalar_root(lam[j], c[j], xi[~under], "fast")
+        assert np.all(np.abs(tr.partner[~under, col] - fast) <= PATH_RTOL * np.sqrt(lam[j]))
+        if xc <= xi[-1]:
+            np.testing.assert_allclose(tr.xi_c[col], xc, rtol=1e-10)
+        else:
+            assert np.isnan(tr.xi_c[col])
+
+
+# ------------------------------------------------------------------ the result
+def test_trajectories_arrays_round_trip_and_plot():
+    tr = trace_modes(_model(14, "slip", "proportional"), np.linspace(0, 3e-5, 7),
+                     start=[1e5, 3e5])
+    d = tr.to_arrays()
+    assert set(d) == set(ARRAY_KEYS)
+    assert all(isinstance(v, (np.ndarray, str, float)) for v in d.values())
+    back = Trajectories.from_arrays(d)
+    assert back == tr and back.work is None and tr.work is not None
+    assert tr.omega.shape == (7, 2) and not tr.omega.flags.writeable
+    with pytest.raises(AttributeError):
+        tr.xi = None
+    with pytest.raises(InputError):
+        Trajectories.from_arrays({k: v for k, v in d.items() if k != "omega"})
+    import matplotlib
+
+    matplotlib.use("Agg")
+    ax = tr.plot()
+    assert "10^3" in ax.get_xlabel() and len(ax.lines) >= 2
+
+
+# ------------------------------------------------------------------- bad input
+def test_bad_input():
+    model = _model(14, "slip", "contact")
+    w0, _ = _undamped(14, "slip")
+    good = np.linspace(0, 1e-5, 5)
+    for bad in ([0, 2e-6, 1e-6], [0, 1e-6, 1e-6], [-1e-6, 1e-6], [0, np.nan], [0, np.inf],
+                [], [[0, 1e-6]], "xi"):
+        with pytest.raises(InputError, match="xi"):
+            trace_modes(model, bad, start=[w0[3]])
+    for bad, what in (([0.0], "> 0"), ([-w0[3]], "> 0"), ([np.nan], "finite"), ([], "empty"),
+                      ("some", "'all'"), ([10 * w0[-1]], "far from every undamped mode"),
+                      ([w0[3], w0[3] * (1 + 1e-3)], "same undamped mode")):
+        with pytest.raises(InputError, match=what):
+            trace_modes(model, good, start=bad)
+    with pytest.raises(InputError, match="tol"):
+        trace_modes(model, good, start=[w0[3]], tol=0)
+    with pytest.raises(InputError, match="method"):
+        trace_modes(model, good, start=[w0[3]], method="lapack")
+    with pytest.raises(InputError, match="groups"):
+        trace_modes(model, good, start=[w0[3]], groups=5)
+    with pytest.raises(InputError, match="LinearModel"):
+        trace_modes(model.to_scipy(), good, start=[w0[3]])
+    # no damping pattern
+    M, _, K = _chain()
+    undamped = QuadraticEigenproblem.from_matrices(M, None, K)
+    with pytest.raises(InputError, match="no damping pattern"):
+        trace_modes(undamped, good, start=[1.0])
+    # a zero mode (a floppy motion: K has a null vector)
+    Kz = sp.diags([0.0, 1.0, 2.0, 3.0]).tocsr()
+    problem = QuadraticEigenproblem.from_matrices(sp.identity(4), sp.identity(4), Kz)
+    with pytest.raises(InputError, match="zero mode"):
+        trace_modes(problem, good, start=[1e-9])
+    with pytest.raises(InputError, match="zero mode"):
+        trace_modes(problem, good, start="all")
+
+
+# -------------------------------------------------------------------------- MPI
+def _mpi_case():
+    model = _model(14, "slip", "contact")
+    w0, _ = _undamped(14, "slip")
+    xi = np.linspace(0.0, 1.5 * 2 / w0[30], 12)
+    return model, xi, w0[[30, 41]]
+
+
+@pytest.mark.mpi
+def test_mpi_distributed_and_split_equal_serial(comm):
+    """One distributed problem (MUMPS on every rank) and the modes split across one
+    sub-communicator per rank both equal the serial computation (the dense path, which runs
+    on rank 0 alone) to 1e-10, and every rank holds the same result."""
+    model, xi, starts = _mpi_case()
+    serial = trace_modes(model, xi, start=starts, method="dense")
+    for method, groups in (("mumps", 1), ("mumps", comm.size), ("dense", comm.size)):
+        tr = trace_modes(model, xi, start=starts, method=method, groups=groups)
+        scale = np.abs(tr.omega_n0)[None, :]
+        assert np.max(np.abs(tr.omega - serial.omega) / scale) <= 1e-10
+        past = ~np.isnan(serial.partner)
+        np.testing.assert_array_equal(past, ~np.isnan(tr.partner))
+        assert np.max(np.abs(tr.partner - serial.partner)[past] /
+                      np.broadcast_to(scale, past.shape)[past]) <= 1e-10
+        np.testing.assert_allclose(tr.xi_c, serial.xi_c, rtol=1e-10)
+        for other in comm.allgather(tr.to_arrays()):
+            assert Trajectories.from_arrays(other) == Trajectories.from_arrays(tr.to_arrays())
+
+
+@pytest.mark.mpi
+def test_mpi_arguments_must_agree(comm):
+    """A grid or start that differs between ranks is refused on every rank (serially, where
+    there is nothing to disagree with, the same call traces)."""
+    model, xi, starts = _mpi_case()
+    for mine in ({"xi": xi * (1 + 1e-3 * comm.rank), "start": starts},
+                 {"xi": xi, "start": starts * (1 + 1e-3 * comm.rank)}):
+        if comm.size == 1:
+            assert trace_modes(model, mine["xi"][:3], start=mine["start"]).n_modes == 2
+        else:
+            with pytest.raises(InputError, match="differ"):
+                trace_modes(model, mine["xi"], start=mine["start"])
