@@ -56,6 +56,7 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg as sla
 
 from ..errors import ConvergenceError, InputError
 from .operators import OPTIONS_PREFIX, SolveFailure
@@ -210,18 +211,35 @@ class _EP:
 
     @property
     def reach(self) -> float:
-        """|xi - xi_e| within which pairs are taken from the expansion.
+        """|xi - xi_e| within which the expansion predicts pairs.
 
-        There its next term is at most 1/20 of the half-distance ``beta sqrt(d)``
-        to the other branch (``|g_c| d <= beta sqrt(d) / 20``), and the branches
-        stay within ``1e-3 |w_e|`` of ``w_e`` (``beta sqrt(d) <= 1e-3 s``), so that no
-        eigenvalue of another mode can be mistaken for them unless it is that
-        close to the exceptional point itself. Farther out the pairs are
-        marched to, with the MAC test.
+        There its next term is at most 1/20 of the half-distance ``beta sqrt(d)`` to
+        the other branch: ``|g_c| d <= beta sqrt(d) / 20``. A pair taken from it is
+        checked by its MAC with the previous pair of the same branch.
         """
         g = abs(self.g_c)
         r = (0.05 * self.beta / g) ** 2 if g > 0 else np.inf
-        return float(min(r, (1e-3 * self.s / self.beta) ** 2, 0.01 * self.xi))
+        return float(min(r, 0.01 * self.xi))
+
+    @property
+    def reach_alone(self) -> float:
+        """|xi - xi_e| within which a pair is taken from the expansion with no previous pair.
+
+        Within :attr:`reach`, and close enough that both branches stay within
+        ``1e-3 |w_e|`` of ``w_e`` (``beta sqrt(d) <= 1e-3 s``): an eigenvalue of another
+        mode cannot be mistaken for them unless it is that close to the exceptional
+        point itself.
+        """
+        return float(max(min(self.reach, (1e-3 * self.s / self.beta) ** 2), self.resolvable))
+
+    @property
+    def resolvable(self) -> float:
+        """|xi - xi_e| at which the branches are ``1e-6 |w_e|`` apart.
+
+        Closer, they are not resolved: a defective eigenvalue is determined to
+        sqrt(eps) relative only.
+        """
+        return float((1e-6 * self.s / self.beta) ** 2)
 
 
 @dataclass
@@ -517,13 +535,13 @@ class ModeTracer:
             MV, CV, KV = (np.column_stack(a) for a in
                           zip(*(fam.apply(V[:, i]) for i in range(k)), strict=True))
             Mp, Cp, Kp = (_allsum(fam, V.T @ A) for A in (MV, CV, KV))
-            # z^2 Mp + i z xi Cp - Kp = 0 as a 2k companion matrix
-            L = np.zeros((2 * k, 2 * k), complex)
-            L[:k, k:] = np.eye(k)
-            L[k:, :k] = np.linalg.solve(Mp, Kp)
-            L[k:, k:] = np.linalg.solve(Mp, -1j * pt.xi * Cp)
-            z, Y = np.linalg.eig(L)
-        except (SolveFailure, np.linalg.LinAlgError, ValueError):
+            # z^2 Mp + i z xi Cp - Kp = 0 as a 2k linear pencil (one LAPACK call)
+            A = np.zeros((2 * k, 2 * k), complex)
+            E = np.zeros((2 * k, 2 * k), complex)
+            A[:k, k:] = E[:k, :k] = np.eye(k)
+            A[k:, :k], A[k:, k:], E[k:, k:] = Kp, -1j * pt.xi * Cp, Mp
+            z, Y = sla.eig(A, E, check_finite=False)
+        except (SolveFailure, np.linalg.LinAlgError, sla.LinAlgError, ValueError):
             return None
         ok = np.isfinite(z) & (np.abs(z - pt.omega) > 1e-8 * abs(pt.omega))
         if not np.any(ok):
@@ -576,7 +594,7 @@ class ModeTracer:
             h = min(pt.h, pt.gap_limit(cfg.gap_fraction, cfg.gap_floor), remaining)
             if remaining <= 1.25 * h:
                 h = remaining
-            if ahead < pt.xi + h:
+            if ahead < pt.xi + 2 * h:  # approach an exceptional point geometrically
                 h = min(h, 0.5 * (ahead - pt.xi))
             xi_new = pt.xi + h if h < remaining else g
             omega_p, x_p = self._predict(pt, prev, xi_new)
@@ -685,7 +703,9 @@ class ModeTracer:
                 abs(pt.omega - we) > 3 * beta * np.sqrt(max(delta, 0.0)) + 1e-6 * s:
             return None  # not the point this branch is heading for
         g_c, g_s = 0j, 0.0
-        if delta > 0:
+        # the next coefficient from pt, unless pt is so close that its own error
+        # (sqrt(eps) relative at an exceptional point) would swamp it
+        if delta > 1e-6 * xi:
             if orientation > 0:
                 g_c = (pt.omega - we - beta * np.sqrt(delta)) / delta
                 g_s = g_c.imag
@@ -696,8 +716,12 @@ class ModeTracer:
         return _EP(xi=float(xi), s=float(s), x=x, y=y, beta=beta, orientation=orientation,
                    g_s=float(g_s), g_c=complex(g_c), approach=max(delta, 0.0))
 
-    def _near(self, ep: _EP, xi, member):
-        """A pair near the exceptional point by its expansion (member: complex, slow, fast)."""
+    def _near(self, ep: _EP, xi, member, ref=None, required=True):
+        """A pair near the exceptional point by its expansion (member: complex, slow, fast).
+
+        With ``ref`` (a pair of the same branch) the result must also pass the MAC test
+        against it. Not ``required``: None if the corrector fails (no eigensolver).
+        """
         d = ep.orientation * (xi - ep.xi)
         if member == "complex":
             r = np.sqrt(max(-d, 0.0))
@@ -718,9 +742,13 @@ class ModeTracer:
                 return "overshoot"
             if abs(new.omega - omega_p) > 0.25 * sep:
                 return "identity"
+            if ref is not None and self._mac(ref, new) < self.cfg.mac_min:
+                return "identity"
             return None
 
         new, why = self._correct(xi, omega_p, x_p, cvec, accept, axis)
+        if new is None and not required:
+            return None
         if new is None:
             new = self._fallback(xi, omega_p, x_p, accept, axis)
         if new is None:
@@ -751,8 +779,14 @@ class ModeTracer:
             if ep is not None:
                 snap = 16 * _EPS * ep.xi
                 if g < ep.xi - snap:  # still before it
-                    if ep.xi - g <= ep.reach:
-                        w.pt, w.prev = self._near(ep, g, self._member(w)), None
+                    d = ep.xi - g
+                    near = None
+                    if d <= ep.reach_alone:
+                        near = self._near(ep, g, self._member(w))
+                    elif d <= ep.reach and w.pt is not None:
+                        near = self._near(ep, g, self._member(w), ref=w.pt, required=False)
+                    if near is not None:
+                        w.pt, w.prev = near, None
                     else:
                         w.pt, w.prev = self._march(w.pt, w.prev, g, axis=w.kind == "axis",
                                                    xi_e=ep.xi)
@@ -763,9 +797,17 @@ class ModeTracer:
                     return self._evaluate(g, ep.x.astype(complex), ep.omega, axis=True,
                                           fixed=True), reached
                 w.kind = "axis" if w.kind == "complex" else "complex"
-                first = min(g, ep.xi + ep.reach)
-                w.pt, w.prev, w.ep, w.tries = self._near(ep, first, self._member(w)), None, \
-                    None, 0
+                member = self._member(w)
+                d = min(g - ep.xi, ep.reach_alone)
+                w.pt, w.prev, w.ep, w.tries = self._near(ep, ep.xi + d, member), None, None, 0
+                # out along the expansion in steps of 8, each pair checked against the last;
+                # where that fails (another eigenvalue close by) the march takes over
+                while d < min(g - ep.xi, ep.reach):
+                    d = min(8 * d, g - ep.xi, ep.reach)
+                    rung = self._near(ep, ep.xi + d, member, ref=w.pt, required=False)
+                    if rung is None:
+                        break
+                    w.pt = rung
                 continue
             if w.pt.xi >= g:
                 return w.pt, reached
