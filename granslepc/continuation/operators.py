@@ -141,6 +141,15 @@ class SparseFamily(_Family):
             out.append(y.getArray().copy())
         return out
 
+    def apply_mc(self, x):
+        """``(M x, C x)``, local rows."""
+        self._xv.setArray(x)
+        out = []
+        for A, y in zip((self.M, self.C), self._outs, strict=False):
+            A.mult(self._xv, y)
+            out.append(y.getArray().copy())
+        return out
+
     def gather(self, x) -> np.ndarray:
         """All entries of a distributed vector, on every rank."""
         if self.mpi.size == 1:
@@ -285,6 +294,10 @@ class DenseFamily(_Family):
     def apply(self, x):
         """``(M x, C x, K x)``."""
         return [self.Md @ x, self.Cd @ x, self.Kd @ x]
+
+    def apply_mc(self, x):
+        """``(M x, C x)``."""
+        return [self.Md @ x, self.Cd @ x]
 
     def gather(self, x) -> np.ndarray:
         """The vector itself (one process holds all rows)."""

@@ -514,7 +514,7 @@ class ModeTracer:
         V = np.empty((len(u), k), complex)
         try:
             for j in range(k):
-                Mu, Cu, _ = fam.apply(u)
+                Mu, Cu = fam.apply_mc(u)
                 xmu, xcu = fam.sums(np.dot(pt.x, Mu), np.dot(pt.x, Cu))
                 a = (2 * pt.omega * xmu + 1j * pt.xi * xcu) / pt.pprime
                 v = fam.solve((2 * sigma) * (Mu - a * pt.Mx) + (1j * pt.xi) * (Cu - a * pt.Cx))
@@ -535,25 +535,27 @@ class ModeTracer:
             MV, CV, KV = (np.column_stack(a) for a in
                           zip(*(fam.apply(V[:, i]) for i in range(k)), strict=True))
             Mp, Cp, Kp = (_allsum(fam, V.T @ A) for A in (MV, CV, KV))
-            # z^2 Mp + i z xi Cp - Kp = 0 as a 2k linear pencil (one LAPACK call)
-            A = np.zeros((2 * k, 2 * k), complex)
-            E = np.zeros((2 * k, 2 * k), complex)
-            A[:k, k:] = E[:k, :k] = np.eye(k)
-            A[k:, :k], A[k:, k:], E[k:, k:] = Kp, -1j * pt.xi * Cp, Mp
-            z, Y = sla.eig(A, E, check_finite=False)
+            # z^2 Mp + i z xi Cp - Kp = 0 as a 2k companion matrix
+            Mi = sla.inv(Mp, check_finite=False)
+            L = np.zeros((2 * k, 2 * k), complex)
+            L[:k, k:] = np.eye(k)
+            L[k:, :k], L[k:, k:] = Mi @ Kp, (-1j * pt.xi) * (Mi @ Cp)
+            z, Y = np.linalg.eig(L)
         except (SolveFailure, np.linalg.LinAlgError, sla.LinAlgError, ValueError):
             return None
         ok = np.isfinite(z) & (np.abs(z - pt.omega) > 1e-8 * abs(pt.omega))
         if not np.any(ok):
             return None
         j = int(np.flatnonzero(ok)[np.argmin(np.abs(z[ok] - pt.omega))])
-        try:
-            nb = self._evaluate(pt.xi, V @ Y[:k, j], z[j])
-        except SolveFailure:
+        y = Y[:k, j]
+        x = V @ y
+        nx2 = float(np.real(_allsum(fam, np.vdot(x, x))))
+        if not nx2 > 0:
             return None
-        if abs(nb.omega - pt.omega) <= 1e-8 * abs(pt.omega):
-            return None
-        return nb
+        # x^T M x = y^T Mp y and x^T C x = y^T Cp y: the Ritz pair's tangent needs no product
+        return _Point(xi=pt.xi, omega=complex(z[j]), x=x / np.sqrt(nx2), Mx=None, Cx=None,
+                      residual=None, m=complex(y @ Mp @ y) / nx2, c=complex(y @ Cp @ y) / nx2,
+                      hm=np.nan, hc=np.nan, eta=np.nan)
 
     def _adapt(self, new: _Point, old: _Point, h, omega_p, order):
         """Next step size from the predictor error just seen.
