@@ -26,20 +26,18 @@ from __future__ import annotations
 
 import argparse
 import os
-import pathlib
 import time
 
 import numpy as np
 
 import granslepc
+import granslepc.data
 from granslepc.model import Damping, LinearModel
 from granslepc.modes import solve_modes
 
-DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
-
 
 def load(n):
-    pack = granslepc.Packing.load(str(DATA / f"packing_N{n}.h5"))
+    pack = granslepc.data.packing(f"N{n}")
     return LinearModel.from_packing(pack, friction="slip", damping=Damping("contact", 0.0))
 
 

@@ -10,7 +10,6 @@ References (PHYSICS.md sections 5 and 9):
 """
 
 import functools
-import pathlib
 
 import numpy as np
 import pytest
@@ -18,11 +17,11 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 import granslepc
+import granslepc.data
 from granslepc import InputError, QuadraticEigenproblem, Trajectories, trace_modes
 from granslepc.continuation.trajectories import ARRAY_KEYS
 from granslepc.model import Damping, LinearModel
 
-DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
 EPS = np.finfo(float).eps
 #: Every traced pair has backward error <= tol / 100 = 1e-12 (tol = 1e-10, the default);
 #: its eigenvalue is then within kappa * 1e-12 of the exact one, kappa <= 1e2 along
@@ -33,7 +32,7 @@ PATH_RTOL = 1e-9
 
 @functools.cache
 def _model(n, friction, damping):
-    pack = granslepc.Packing.load(str(DATA / f"packing_N{n}.h5"))
+    pack = granslepc.data.packing(f"N{n}")
     return LinearModel.from_packing(pack, friction=friction, damping=Damping(damping, 0.0))
 
 
