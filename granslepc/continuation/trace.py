@@ -304,6 +304,17 @@ def trace_modes(family, xi, *, start, comm=None, tol=1e-10, method="auto", group
     Trajectories
         Identical on every rank.
 
+    Notes
+    -----
+    Cost: about one LU of P (n x n, complex) and four solves with it per
+    continuation step, and about one step per grid point and branch away from
+    exceptional points and crowded parts of the spectrum (the step is limited
+    by the distance to the nearest other eigenvalue), a few more near each
+    exceptional point. A grid point on an exceptional point to roundoff gets
+    the double eigenvalue for both branches, which is determined to sqrt(eps)
+    relative only; grid points near it are as accurate as their condition
+    number ``~ (xi_c / |xi - xi_c|)^(1/2)`` allows.
+
     Raises
     ------
     InputError

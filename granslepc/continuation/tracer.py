@@ -1,4 +1,4 @@
-"""Continuation of one mode in xi, through its exceptional point and beyond.
+"""Continuation of one mode in xi, through its exceptional points and beyond.
 
 Family (PHYSICS.md section 9): ``P(omega, xi) = omega^2 M + i omega xi C - K``,
 M, C, K real symmetric, so P is complex symmetric and the left eigenvector of
@@ -26,28 +26,48 @@ Step acceptance
     factorization reducing it at least by half; (2) the complex-symmetric MAC
     of the new pair with the previous one, ``|x_a^T W x_b|^2 / (|x_a^T P'_a x_a|
     |x_b^T P'_b x_b|)`` with ``W = (w_a + w_b) M + i xi C`` (zero between
-    distinct eigenpairs of one P, one for a pair with itself), is at least
-    ``mac_min``; (3) the mode stays on its side: Re w > 0 before the
-    exceptional point (not on the axis, not the mirror image). Otherwise the
-    eigensolver (SLEPc PEP, shift at the prediction, the previous vector as
-    initial space) is asked at the same xi, its candidate with the largest
-    MAC passing the same test is polished by Newton; if that fails too, the
-    step is cut by 4. The step size aims at a relative predictor error
-    ``predictor_tol``.
-Exceptional point
-    When ``Re w / |w|`` falls below ``ep_ratio`` (or a step lands on the
-    axis), the critical damping is solved for directly: with ``w = -i s`` P is
-    real, ``Q(s, xi) = -s^2 M + s xi C - K``, and the conditions
-    ``Q x = 0``, ``x^T D x = 0`` (``D = dQ/ds = xi C - 2 s M``, i.e.
-    ``x^T P'(w) x = 0``), ``c^T x = 1`` are n + 2 real equations in (x, s, xi): a
-    fold of the real curve det Q = 0, solved by Newton on the bordered
+    distinct eigenpairs of one P, ``1 + O(h^2)`` between neighbouring pairs of
+    one branch, >= 1 near an exceptional point), is at least ``mac_min`` = 0.9;
+    (3) the pair stays on its side: Re w > 0 for a complex branch (not on the
+    axis, not the mirror image), on the axis below it for an axis branch. If
+    Newton itself fails, the eigensolver (SLEPc PEP, shift at the prediction,
+    the previous vector as initial space) is asked at the same xi and its
+    candidate with the largest MAC passing (2) and (3) is polished by Newton;
+    if that fails, or (2) or (3) failed, the step is cut by 4.
+Step size
+    Three limits: a relative predictor error ``predictor_tol``; a predictor
+    error of at most a tenth of the distance to the nearest other eigenvalue;
+    and a step that closes that distance at most by ``gap_fraction`` at the two
+    pairs' relative speed. The nearest other eigenvalue and its tangent are
+    estimated after every step with the factorization in use (Arnoldi, a few
+    solves, see ``ModeTracer._neighbour``): without them a branch moving
+    smoothly takes long steps and can jump across a narrow avoided crossing
+    onto the other branch with a high MAC (the crowded overdamped branches of
+    a packing do this). Below ``gap_floor`` two eigenvalues may pass each
+    other (decoupled modes cross exactly) and the MAC tells them apart.
+Exceptional points
+    When ``Re w / |w|`` falls below ``ep_ratio`` on a complex branch heading
+    for the axis, or ``|x^T P'(w) x|`` normalized falls below it on an axis
+    branch heading for another one (two overdamped branches meeting and
+    leaving the axis as a complex pair), the exceptional point is solved for:
+    with ``w = -i s`` P is real, ``Q(s, xi) = -s^2 M + s xi C - K``, and the
+    conditions ``Q x = 0``, ``x^T D x = 0`` (``D = dQ/ds = xi C - 2 s M``, i.e.
+    ``x^T P'(w) x = 0``), ``c^T x = 1`` are n + 2 real equations in (x, s, xi):
+    a fold of the real curve det Q = 0, solved by Newton on the bordered
     Jacobian ``[[Q, Dx, s Cx], [2 (Dx)^T, -2 x^T M x, x^T C x], [c^T, 0, 0]]``
     (nonsingular at a generic fold). One more solve with it gives the Jordan
     vector y (``Q y = -D x``) and ``xi''`` of the fold, hence the Puiseux
-    expansion ``w = w_c + beta sqrt(xi_c - xi) + gamma (xi_c - xi)``,
-    ``beta = sqrt(2 / xi'')``, ``x = x_c + i beta sqrt(xi_c - xi) y``, which
-    predicts the points near xi_c on both sides; past xi_c both branches
-    ``s = s_c -+ beta sqrt(xi - xi_c)`` are continued on the imaginary axis.
+    expansion (:class:`_EP`) ``w = w_e + beta sqrt(xi_e - xi) + g (xi_e - xi)``,
+    ``beta = sqrt(2 / |xi''|)``, ``x = x_e + i beta sqrt(xi_e - xi) y`` on the
+    complex side and ``s = s_e -+ beta sqrt(xi - xi_e)`` on the axis side. It
+    gives the pairs near xi_e on both sides (checked by MAC against the last
+    pair of the branch where there is one) and the start of each branch past
+    it. Each branch is a :class:`_Walker`; the rule that decides which
+    continuation it takes through an exceptional point is the same in both
+    directions: the member with Re w > 0 goes with the axis branch whose s
+    decreases with xi (slow), the mirror image with the one whose s increases
+    (fast). So the slow branch continues a mode past its critical damping, and
+    with ``start="all"`` every eigenvalue is listed once at every xi.
 """
 
 from __future__ import annotations

@@ -49,7 +49,13 @@ class Trajectories:
     omega_c : (n_modes,) complex ndarray
         ``omega`` at xi_c, ``-i s_c`` on the imaginary axis (NaN if not reached).
     partner : (n_xi, n_modes) complex ndarray
-        The other overdamped branch past xi_c (NaN up to xi_c).
+        The other overdamped branch past xi_c (NaN up to xi_c). With contact
+        damping, overdamped branches of different modes can meet again and leave
+        the axis as a complex pair (and return): a column follows its branch
+        through such points by one rule, the member with Re omega > 0 going with
+        the branch whose |omega| falls, the mirror image with the one whose
+        |omega| rises (``granslepc.continuation.tracer``), so that with
+        ``start="all"`` each row lists every eigenvalue once.
     backward_error, partner_backward_error : (n_xi, n_modes) ndarray
         Backward error (Tisseur, 2-norms, as ``ModeSet.backward_error``) of
         every point of ``omega`` and ``partner``.
