@@ -239,18 +239,21 @@ class Trajectories:
                 f"method={self.method!r}, damping={self.damping_model!r})")
 
     # --------------------------------------------------------------- plot
-    def plot(self, ax=None, *, prediction=True, legend=None):
+    def plot(self, ax=None, *, partner=True, prediction=True, legend=None):
         """Draw the trajectories in the complex plane, in the paper's units.
 
         Re and Im omega in 10^3 rad/s; the legend gives omega_n0 (10^3 rad/s)
-        and xi_c (ms). Solid: the traced branch; dashed: the partner branch past
-        xi_c; a cross at omega_c; dotted grey: the proportional-damping
-        prediction.
+        and xi_c (ms). Solid: the traced branch, through omega_c (a cross) at
+        xi_c; dashed: the partner branch from omega_c on; dotted grey: the
+        proportional-damping prediction. The axes are scaled to the traced
+        branches (the fast partner branches run far down the imaginary axis).
 
         Parameters
         ----------
         ax : matplotlib Axes, optional
             Default: a new figure.
+        partner : bool
+            Also draw the partner branches.
         prediction : bool
             Also draw the proportional-damping prediction.
         legend : bool, optional
@@ -265,25 +268,35 @@ class Trajectories:
         if ax is None:
             _, ax = plt.subplots()
         k = 1e-3
-        w, p = self._d["omega"], self._d["partner"]
-        w0, xc = self._d["omega_n0"], self._d["xi_c"]
+        xi, w, p = self._d["xi"], self._d["omega"], self._d["partner"]
+        w0, xc, wc = self._d["omega_n0"], self._d["xi_c"], self._d["omega_c"]
         pred = self.omega_proportional if prediction else None
+        shown = []
         for j in range(self.n_modes):
             label = f"$\\omega_{{n0}}$ = {w0[j] * k:.4g}"
+            path, other = w[:, j], p[:, j]
             if np.isfinite(xc[j]):
                 label += f", $\\xi_c$ = {xc[j] * 1e3:.4g} ms"
-            (line,) = ax.plot(w[:, j].real * k, w[:, j].imag * k, "-", lw=1.2, label=label)
+                at = int(np.searchsorted(xi, xc[j]))
+                path = np.insert(path, at, wc[j])
+                other = np.concatenate([[wc[j]], other[at:]])
+            shown.append(path[np.isfinite(path)] * k)
+            (line,) = ax.plot(path.real * k, path.imag * k, "-", lw=1.2, label=label)
             color = line.get_color()
-            if np.any(np.isfinite(p[:, j])):
-                ax.plot(p[:, j].real * k, p[:, j].imag * k, "--", lw=1.0, color=color)
             if np.isfinite(xc[j]):
-                oc = self._d["omega_c"][j]
-                ax.plot([oc.real * k], [oc.imag * k], "x", color=color)
+                ax.plot([wc[j].real * k], [wc[j].imag * k], "x", color=color)
+                if partner:
+                    ax.plot(other.real * k, other.imag * k, "--", lw=1.0, color=color)
             if pred is not None:
                 ax.plot(pred[:, j].real * k, pred[:, j].imag * k, ":", lw=0.8, color="0.5")
+        z = np.concatenate(shown) if shown else np.zeros(0)
+        if z.size:
+            for lo, hi, setter in ((z.real.min(), z.real.max(), ax.set_xlim),
+                                   (z.imag.min(), z.imag.max(), ax.set_ylim)):
+                pad = 0.05 * max(hi - lo, 1e-12 * max(abs(lo), abs(hi), 1.0))
+                setter(lo - pad, hi + pad)
         ax.set_xlabel(r"Re $\omega$ ($10^3$ rad/s)")
         ax.set_ylabel(r"Im $\omega$ ($10^3$ rad/s)")
-        xi = self._d["xi"]
         ax.set_title(f"$\\xi$ from {xi[0] * 1e3:.4g} to {xi[-1] * 1e3:.4g} ms")
         if legend or (legend is None and self.n_modes <= 10):
             ax.legend(fontsize="small")
