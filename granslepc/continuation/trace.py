@@ -9,6 +9,7 @@ import scipy.linalg as sla
 
 from .. import _mpi
 from ..errors import InputError
+from ..modes import accepted_error
 from ..problem import QuadraticEigenproblem
 from .operators import DenseFamily, SparseFamily
 from .tracer import ModeTracer, TraceSettings
@@ -24,12 +25,6 @@ DENSE_AUTO_MAX = 200
 DENSE_MAX = 4000
 #: An undamped mode with omega_0 <= ZERO_TOL sqrt(||K|| / ||M||) is a zero mode.
 ZERO_TOL = 1e-6
-_EPS = np.finfo(float).eps
-
-
-def _accepted_error(tol):
-    """Backward error every traced pair meets: ``max(tol / 100, 64 eps)`` (as solve_modes)."""
-    return max(tol / 100.0, 64 * _EPS)
 
 
 # ---------------------------------------------------------------------- inputs
@@ -343,7 +338,7 @@ def trace_modes(family, xi, *, start, comm=None, tol=1e-10, method="auto", group
     norms = problem.norms
     w0, vectors = _pick_starts(problem, start, kind == "dense", float(start_rtol))
     modes = list(zip(w0, vectors, strict=True))
-    settings = TraceSettings(eta_target=_accepted_error(float(tol)))
+    settings = TraceSettings(eta_target=accepted_error(float(tol)))
     grid_r = grid * fu
     log.info("tracing %d mode(s) over %d values of xi (%s, %d group(s))", len(modes),
              len(grid), kind, groups)
