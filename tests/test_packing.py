@@ -6,7 +6,7 @@ import pytest
 
 import granslepc
 from granslepc import Grains, InputError, Packing, PackingFileError
-from granslepc.io import packing_file
+from granslepc.io import integrity, packing_file
 
 
 def make_packing(n=5, seed=0, **changes):
@@ -174,13 +174,17 @@ def test_load_rejects_foreign_truncated_and_other_schema(tmp_path):
     truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
     with pytest.raises(PackingFileError):
         Packing.load(truncated)
-    with h5py.File(good, "r+") as f:
+    with h5py.File(good, "r+") as f:  # as another program would: the seal no longer fits
         f.attrs["schema_version"] = 99
+    with pytest.raises(PackingFileError, match="damaged"):
+        Packing.load(good)
+    integrity.seal(good)  # as a future granslepc would write it
     with pytest.raises(PackingFileError, match="schema_version 99"):
         Packing.load(good)
     with h5py.File(good, "r+") as f:
         f.attrs["schema_version"] = packing_file.SCHEMA_VERSION
         f.attrs["complete"] = False
+    integrity.seal(good)
     with pytest.raises(PackingFileError, match="incomplete"):
         Packing.load(good)
 

@@ -6,7 +6,7 @@ import pytest
 from io_cases import data_text, parse_vtp, random_packing, write
 
 from granslepc import InputError, PackingFileError
-from granslepc.io import _text, extxyz, formats, packing_file
+from granslepc.io import _text, extxyz, formats
 from granslepc.io.formats import read_lammps_data, read_packing, write_extxyz, write_packing
 from granslepc.io.vtk import write_vtp
 
@@ -39,7 +39,7 @@ def test_failed_fsync_leaves_nothing(tmp_path, monkeypatch):
     def broken_fsync(fd):
         raise OSError("I/O error")
 
-    monkeypatch.setattr(packing_file.os, "fsync", broken_fsync)
+    monkeypatch.setattr(os, "fsync", broken_fsync)
     with pytest.raises(OSError, match="I/O error"):
         write_vtp(random_packing(n=5), tmp_path / "p.vtp")
     assert os.listdir(tmp_path) == []
