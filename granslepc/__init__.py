@@ -19,6 +19,7 @@ from ._petsc import use_complex_build
 from ._version import __version__
 from .errors import (
     AccuracyError,
+    CatalogError,
     ConvergenceError,
     GranslepcError,
     InputError,
@@ -46,10 +47,12 @@ _LAZY = {
     "shake": "granslepc.dem.shaking",
     "trace_modes": "granslepc.continuation",
     "Trajectories": "granslepc.continuation",
+    "Catalog": "granslepc.io.catalog",
 }
 
 __all__ = ["__version__", "data", "Grains", "Packing", "GranslepcError", "InputError",
-           "PackingFileError", "PetscBuildError", "ConvergenceError", "AccuracyError",
+           "PackingFileError", "CatalogError", "PetscBuildError", "ConvergenceError",
+           "AccuracyError",
            *_LAZY]
 
 

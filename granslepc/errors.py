@@ -1,7 +1,7 @@
 """Exceptions raised by granslepc. Each names the problem in words."""
 
-__all__ = ["GranslepcError", "InputError", "PackingFileError", "PetscBuildError",
-           "ConvergenceError", "AccuracyError"]
+__all__ = ["GranslepcError", "InputError", "PackingFileError", "CatalogError",
+           "PetscBuildError", "ConvergenceError", "AccuracyError"]
 
 
 class GranslepcError(Exception):
@@ -14,6 +14,10 @@ class InputError(GranslepcError, ValueError):
 
 class PackingFileError(GranslepcError, OSError):
     """A file is not a readable granslepc packing (wrong format, truncated, other schema)."""
+
+
+class CatalogError(GranslepcError, OSError):
+    """A catalog file is damaged, truncated, of another schema, or cannot be resumed as asked."""
 
 
 class PetscBuildError(GranslepcError, ImportError):

@@ -1,0 +1,389 @@
+"""Resumable runs: a job description, its plan of units, and the loop that fills a catalog.
+
+A *job* is a JSON dict naming the systems (a packing file and the model's
+parameters) and the *tasks* to compute for them::
+
+    {"systems": {"N14": {"packing": "data/packing_N14.h5", "friction": "stick",
+                         "damping_model": "contact", "rattlers": "remove"}},
+     "tasks": [
+        {"kind": "modes", "system": "N14", "xi": [1e-5, 8e-5],
+         "solve": {"method": "auto", "tol": 1e-10, "vectors": false}},
+        {"kind": "trajectories", "system": "N14", "xi": [...], "start": [...], "block": 1},
+        {"kind": "effective_mass", "system": "N14", "spectrum": "direct-0.08ms",
+         "xi": 8e-5, "omega": [...], "method": "direct", "block": 50},
+        {"kind": "shake", "system": "N14", "spectrum": "dem-0.08ms", "xi": 8e-5,
+         "omega": [...], "block": 1}]}
+
+Units of xi in s, frequencies in rad/s. :func:`plan` turns the tasks into
+units of work (one mode set per xi; a block of traced modes; a block of
+frequencies), each with the parameters that compute it alone. :func:`run`
+creates the catalog with that plan (or resumes one) and computes the pending
+units in plan order, committing each (:class:`~granslepc.io.catalog.CatalogWriter`).
+Every unit is computed from the packing *as stored in the catalog*, by the
+same calls whether or not the run was interrupted, so a resumed catalog
+equals an uninterrupted one.
+
+``trajectories`` units call :func:`granslepc.trace_modes`,
+``effective_mass`` units :func:`granslepc.effective_mass`, ``shake`` units
+:func:`granslepc.shake`; a granslepc without them refuses such jobs up front
+(:func:`require`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from importlib import import_module
+from pathlib import Path
+
+import numpy as np
+
+from ._mpi import mpi_comm, on_root
+from .errors import CatalogError, InputError
+from .io.catalog import Catalog, CatalogWriter, unit_name
+
+__all__ = ["TASK_KINDS", "plan", "run", "require", "compute_unit", "modeset_arrays",
+           "FUNCTIONS"]
+
+TASK_KINDS = ("modes", "trajectories", "effective_mass", "shake")
+#: The function each task kind needs: (module, name).
+FUNCTIONS = {"modes": ("granslepc.modes", "solve_modes"),
+             "trajectories": ("granslepc.continuation", "trace_modes"),
+             "effective_mass": ("granslepc.effective_mass", "effective_mass"),
+             "shake": ("granslepc.effective_mass", "shake")}
+_SYSTEM_KEYS = {"packing", "friction", "damping_model", "rattlers"}
+_SOLVE_KEYS = {"method", "nev", "target", "window", "tol", "vectors", "solver_parameters"}
+
+
+def require(kind: str):
+    """The function that computes tasks of ``kind``, or InputError saying it is unavailable."""
+    if kind not in FUNCTIONS:
+        raise InputError(f"unknown task kind {kind!r}: use one of {TASK_KINDS}")
+    module, name = FUNCTIONS[kind]
+    try:
+        return getattr(import_module(module), name)
+    except (ImportError, AttributeError):
+        from ._version import __version__
+        raise InputError(f"{kind} tasks need {module}.{name}, which this granslepc "
+                         f"({__version__}) does not have yet") from None
+
+
+# =============================================================================
+# job validation and plan
+# =============================================================================
+
+def _floats(values, what, positive=False):
+    try:
+        a = np.asarray(values, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise InputError(f"{what} must be a list of numbers, got {values!r}") from None
+    if a.size == 0:
+        raise InputError(f"{what} must not be empty")
+    bad = ~np.isfinite(a) | ((a <= 0) if positive else (a < 0))
+    if bad.any():
+        raise InputError(f"{what} must be finite and {'> 0' if positive else '>= 0'}, got "
+                         f"{a[bad][0]!r}")
+    return [float(v) for v in a]
+
+
+def _block(task, what):
+    b = task.get("block", 1)
+    if isinstance(b, bool) or not isinstance(b, int) or b < 1:
+        raise InputError(f"{what}: block must be a positive integer, got {b!r}")
+    return b
+
+
+def _check_job(job) -> None:
+    if not isinstance(job, dict) or set(job) - {"systems", "tasks"}:
+        raise InputError("a job is a dict with keys 'systems' and 'tasks'")
+    systems, tasks = job.get("systems"), job.get("tasks")
+    if not isinstance(systems, dict) or not systems:
+        raise InputError("job['systems'] must name at least one system")
+    for name, s in systems.items():
+        unit_name(name, "modes", 0)  # validates the name
+        if not isinstance(s, dict) or "packing" not in s or set(s) - _SYSTEM_KEYS:
+            raise InputError(f"system {name!r} must be a dict with 'packing' and optionally "
+                             f"{sorted(_SYSTEM_KEYS - {'packing'})}, got {s!r}")
+    if not isinstance(tasks, list) or not tasks:
+        raise InputError("job['tasks'] must list at least one task")
+    spectra = set()
+    for i, t in enumerate(tasks):
+        what = f"task {i}"
+        if not isinstance(t, dict) or t.get("kind") not in TASK_KINDS:
+            raise InputError(f"{what}: 'kind' must be one of {TASK_KINDS}, got {t!r}")
+        if t.get("system") not in systems:
+            raise InputError(f"{what}: system {t.get('system')!r} is not among "
+                             f"{sorted(systems)}")
+        if t["kind"] in ("effective_mass", "shake"):
+            key = (t["system"], t.get("spectrum"))
+            unit_name(t["system"], "effective_mass", 0, t.get("spectrum"))
+            if key in spectra:
+                raise InputError(f"{what}: spectrum {t.get('spectrum')!r} of system "
+                                 f"{t['system']!r} is defined twice")
+            spectra.add(key)
+        if t["kind"] == "modes" and set(t.get("solve", {})) - _SOLVE_KEYS:
+            raise InputError(f"{what}: unknown solve options "
+                             f"{sorted(set(t['solve']) - _SOLVE_KEYS)}")
+
+
+def plan(job: dict) -> list:
+    """The units of work of ``job``: ``[(unit name, parameters), ...]`` in the order to compute.
+
+    Parameters of each unit: ``system``, ``task`` (its index), ``kind`` and what
+    the computation needs (``xi``; ``solve`` options; ``start`` and ``xi`` grid of
+    a block of traced modes; ``omega`` of a block of frequencies...).
+    """
+    _check_job(job)
+    units = []
+    counters = {}
+
+    def add(system, kind, params, spectrum=None):
+        key = (system, kind, spectrum)
+        k = counters.get(key, 0)
+        counters[key] = k + 1
+        units.append((unit_name(system, kind, k, spectrum), params))
+
+    for i, t in enumerate(job["tasks"]):
+        base = {"task": i, "kind": t["kind"], "system": t["system"],
+                "options": dict(t.get("options", {}))}
+        what = f"task {i} ({t['kind']})"
+        if t["kind"] == "modes":
+            solve = {"method": "auto", "tol": 1e-10, "vectors": False, **t.get("solve", {})}
+            for xi in _floats(t.get("xi"), f"{what}: xi (s)"):
+                add(t["system"], "modes", {**base, "xi": xi, "solve": solve})
+        elif t["kind"] == "trajectories":
+            xi = _floats(t.get("xi"), f"{what}: xi grid (s)")
+            start = _floats(t.get("start"), f"{what}: start (undamped frequencies, rad/s)",
+                            positive=True)
+            b = _block(t, what)
+            for j in range(0, len(start), b):
+                add(t["system"], "trajectories", {**base, "xi": xi, "start": start[j:j + b]})
+        else:
+            omega = _floats(t.get("omega"), f"{what}: omega (rad/s)", positive=True)
+            xi = _floats([t.get("xi")], f"{what}: xi (s)")[0]
+            b = _block(t, what)
+            extra = {"method": t.get("method", "direct")} if t["kind"] == "effective_mass" else {}
+            for j in range(0, len(omega), b):
+                add(t["system"], "effective_mass", {**base, **extra, "xi": xi,
+                                                    "spectrum": t["spectrum"],
+                                                    "omega": omega[j:j + b]},
+                    t["spectrum"])
+    return units
+
+
+# =============================================================================
+# computing one unit
+# =============================================================================
+
+def modeset_arrays(ms, vectors: bool) -> dict:
+    """The ``to_arrays()`` dict of a ModeSet (keys as documented in docs/catalog.md).
+
+    Uses ``ModeSet.to_arrays`` where it exists. Collective (vectors are gathered).
+    """
+    if hasattr(ms, "to_arrays"):
+        d = ms.to_arrays()
+        if not vectors:
+            d.pop("vectors", None)
+        return d
+    d = {"omega": np.array(ms.omega), "backward_error": np.array(ms.backward_error),
+         "condition": np.array(ms.condition), "flagged": np.array(ms.flagged, dtype=bool),
+         "method": str(ms.method), "tol": float(ms.tol), "is_half": bool(ms.is_half),
+         "frequency_unit": float(ms.frequency_unit), "zero_modes": int(ms.zero_modes),
+         "provenance": json.dumps({"options": ms.options, "count": ms.count},
+                                  sort_keys=True, default=str)}
+    if ms.omega_n0 is not None:
+        d["omega_n0"] = np.array(ms.omega_n0)
+    if vectors:
+        d["vectors"] = ms.gather_vectors()
+    return d
+
+
+class _Models:
+    """The LinearModel of each system, built once from the packing stored in the catalog."""
+
+    def __init__(self, writer, comm):
+        self.writer, self.comm, self._cache = writer, comm, {}
+
+    def prime(self, system, packing, model):
+        """Use ``model`` (built from ``packing``) if ``packing`` is the stored one, bit for bit."""
+        if self.packing(system) == packing:
+            self._cache[system][1] = model
+
+    def packing(self, system):
+        if system not in self._cache:
+            self._cache[system] = [self.writer.packing(system), None]
+        return self._cache[system][0]
+
+    def model(self, system):
+        packing = self.packing(system)
+        entry = self._cache[system]
+        if entry[1] is None:
+            entry[1] = build_model(packing, self.writer.job["systems"][system], self.comm)
+        return entry[1]
+
+
+def build_model(packing, system: dict, comm=None):
+    """The LinearModel (xi = 0) of a job's system description. Collective."""
+    from .model import Damping, LinearModel
+
+    return LinearModel.from_packing(packing, friction=system.get("friction", "slip"),
+                                    damping=Damping(system.get("damping_model", "contact"), 0.0),
+                                    rattlers=system.get("rattlers", "remove"), comm=comm)
+
+
+def compute_unit(params: dict, models, comm=None, progress=None):
+    """Compute one unit from its parameters; returns its result dict. Collective."""
+    from .model import Damping
+
+    kind, system = params["kind"], params["system"]
+    fn = require(kind)
+    options = dict(params.get("options", {}))
+    if progress is not None:
+        options["progress"] = progress
+    if kind == "modes":
+        model = models.model(system).with_xi(params["xi"])
+        solve = dict(params["solve"])
+        keep = bool(solve.pop("vectors", False))
+        if solve.get("window") is not None:
+            solve["window"] = tuple(solve["window"])
+        ms = fn(model, vectors=keep, **solve)
+        return modeset_arrays(ms, keep)
+    if kind == "trajectories":
+        model = models.model(system)
+        return fn(model, np.array(params["xi"]), start=np.array(params["start"]),
+                  **options).to_arrays()
+    if kind == "effective_mass":
+        model = models.model(system).with_xi(params["xi"])
+        return fn(model, np.array(params["omega"]), method=params["method"],
+                  **options).to_arrays()
+    if kind == "shake":
+        damping = Damping(models.writer.job["systems"][system].get("damping_model", "contact"),
+                          params["xi"])
+        return fn(models.packing(system), damping=damping, omega=np.array(params["omega"]),
+                  **options).to_arrays()
+    raise InputError(f"unknown unit kind {kind!r}")
+
+
+# =============================================================================
+# the run loop
+# =============================================================================
+
+def _model_record(model, system: dict, xi_values) -> dict:
+    d = {"friction": str(system.get("friction", "slip")),
+         "damping_model": str(system.get("damping_model", "contact")),
+         "rattlers": str(system.get("rattlers", "remove")),
+         "packing_source": str(system["packing"]),
+         "n_grains": int(model.n_grains), "n_dof": int(model.n_dof),
+         "dofs_per_grain": int(model.dofs_per_grain),
+         "removed_rattlers": np.asarray(model.removed_rattlers, dtype=np.int64),
+         "total_mass": float(model.total_mass),
+         "length_unit": float(model.length_unit), "mass_unit": float(model.mass_unit),
+         "time_unit": float(model.time_unit), "frequency_unit": float(model.frequency_unit),
+         "stiffness_unit": float(model.stiffness_unit),
+         "xi": np.array(sorted(set(xi_values)), dtype=float)}
+    return d
+
+
+def run(path, job: dict | None = None, *, resume: bool = False, overwrite: bool = False,
+        comm=None, progress=None, command_line=None, unit_progress=None) -> Catalog:
+    """Fill the catalog ``path`` with the results of ``job``, unit by unit.
+
+    Parameters
+    ----------
+    path : str or Path
+        The catalog file.
+    job : dict, optional
+        The job (module docstring). Needed to start a catalog; with ``resume``
+        and an existing catalog it may be omitted, else it must equal the
+        catalog's job.
+    resume : bool
+        Continue the catalog at ``path`` if it exists (computing only its
+        pending units), else start it.
+    overwrite : bool
+        Start afresh even if ``path`` exists.
+    comm : communicator, optional
+        Default ``MPI.COMM_WORLD``.
+    progress : callable, optional
+        ``progress(done, total)`` after each unit (units committed, planned).
+    command_line : list of str, optional
+        Recorded in the provenance (default ``sys.argv``).
+    unit_progress : callable, optional
+        Passed as ``progress=`` to the trace, effective-mass and shake calls.
+
+    Returns
+    -------
+    Catalog
+        The finished catalog, as read back.
+
+    Raises
+    ------
+    InputError
+        A bad job, or one needing functions this granslepc does not have.
+    CatalogError
+        The catalog exists (without ``resume``/``overwrite``), is damaged, or
+        belongs to another job.
+
+    Collective on comm.
+    """
+    comm = mpi_comm(comm)
+    path = Path(path)
+    exists = on_root(comm, path.exists)
+    built = {}
+    if resume and exists and not overwrite:
+        writer = CatalogWriter.resume(path, comm)
+        if job is not None and _canonical(job) != writer.job:
+            writer.close()
+            raise CatalogError(f"{path} holds another job than the one asked for; resume it "
+                               "with the same parameters, or write a new catalog")
+        for params in writer.plan.values():
+            require(params["kind"])
+    else:
+        if job is None:
+            raise InputError("a job description is needed to start a catalog")
+        job = _canonical(job)
+        units = plan(job)
+        for kind in dict.fromkeys(p["kind"] for _, p in units):
+            require(kind)
+        if exists and not overwrite:
+            raise CatalogError(f"{path} exists: resume it, or overwrite it")
+        from .packing import Packing
+
+        systems = {}
+        for name, s in job["systems"].items():
+            packing = Packing.load(s["packing"], comm=comm)
+            xi = []
+            for _, p in units:
+                if p["system"] == name:
+                    xi += p["xi"] if isinstance(p["xi"], list) else [p["xi"]]
+            built[name] = (packing, build_model(packing, s, comm))
+            systems[name] = (packing, _model_record(built[name][1], s, xi))
+        writer = CatalogWriter.create(path, job=job, systems=systems, units=units, comm=comm,
+                                      command_line=command_line, overwrite=overwrite)
+    with writer:
+        models = _Models(writer, comm)
+        for name, (packing, model) in built.items():
+            models.prime(name, packing, model)
+        total = len(writer.plan)
+        if progress is not None:
+            progress(len(writer.completed), total)
+        for unit in writer.pending:
+            result = compute_unit(writer.plan[unit], models, comm, unit_progress)
+            writer.commit(unit, result)
+            if progress is not None:
+                progress(len(writer.completed), total)
+    return Catalog.open(path, comm)
+
+
+def _canonical(job):
+    """The job as it reads back from JSON (tuples become lists, ints stay ints)."""
+    try:
+        return json.loads(json.dumps(job, sort_keys=True, allow_nan=True))
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"the job must be JSON-serializable: {exc}") from None
+
+
+def xi_grid(lo: float, hi: float, n: int) -> list:
+    """``n`` damping times from ``lo`` to ``hi`` (s), geometrically spaced (lo > 0)."""
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi) or n < 2:
+        raise InputError(f"an xi grid needs 0 < lo < hi (s) and n >= 2, got {lo}, {hi}, {n}")
+    return [float(v) for v in np.geomspace(lo, hi, n)]
