@@ -43,7 +43,7 @@ from .errors import CatalogError, InputError
 from .io.catalog import Catalog, CatalogWriter, unit_name
 
 __all__ = ["TASK_KINDS", "plan", "run", "require", "compute_unit", "modeset_arrays",
-           "FUNCTIONS"]
+           "FUNCTIONS", "paper_job", "missing", "xi_grid", "build_model"]
 
 TASK_KINDS = ("modes", "trajectories", "effective_mass", "shake")
 #: The function each task kind needs: (module, name).
@@ -53,6 +53,17 @@ FUNCTIONS = {"modes": ("granslepc.modes", "solve_modes"),
              "shake": ("granslepc.effective_mass", "shake")}
 _SYSTEM_KEYS = {"packing", "friction", "damping_model", "rattlers"}
 _SOLVE_KEYS = {"method", "nev", "target", "window", "tol", "vectors", "solver_parameters"}
+
+
+def missing(job: dict) -> list:
+    """The functions ``job`` needs that this granslepc lacks, as "module.name" strings."""
+    out = []
+    for kind in dict.fromkeys(t.get("kind") for t in job.get("tasks", [])):
+        try:
+            require(kind)
+        except InputError:
+            out.append(".".join(FUNCTIONS[kind]))
+    return out
 
 
 def require(kind: str):
@@ -275,6 +286,7 @@ def _model_record(model, system: dict, xi_values) -> dict:
          "packing_source": str(system["packing"]),
          "n_grains": int(model.n_grains), "n_dof": int(model.n_dof),
          "dofs_per_grain": int(model.dofs_per_grain),
+         "grain_ids": np.asarray(model.grain_ids, dtype=np.int64),
          "removed_rattlers": np.asarray(model.removed_rattlers, dtype=np.int64),
          "total_mass": float(model.total_mass),
          "length_unit": float(model.length_unit), "mass_unit": float(model.mass_unit),
@@ -346,11 +358,11 @@ def run(path, job: dict | None = None, *, resume: bool = False, overwrite: bool 
             require(kind)
         if exists and not overwrite:
             raise CatalogError(f"{path} exists: resume it, or overwrite it")
-        from .packing import Packing
+        from .io.formats import read_packing
 
         systems = {}
         for name, s in job["systems"].items():
-            packing = Packing.load(s["packing"], comm=comm)
+            packing = read_packing(s["packing"], comm=comm)
             xi = []
             for _, p in units:
                 if p["system"] == name:
@@ -360,17 +372,24 @@ def run(path, job: dict | None = None, *, resume: bool = False, overwrite: bool 
         writer = CatalogWriter.create(path, job=job, systems=systems, units=units, comm=comm,
                                       command_line=command_line, overwrite=overwrite)
     with writer:
-        models = _Models(writer, comm)
-        for name, (packing, model) in built.items():
-            models.prime(name, packing, model)
-        total = len(writer.plan)
-        if progress is not None:
-            progress(len(writer.completed), total)
-        for unit in writer.pending:
-            result = compute_unit(writer.plan[unit], models, comm, unit_progress)
-            writer.commit(unit, result)
+        try:
+            models = _Models(writer, comm)
+            for name, (packing, model) in built.items():
+                models.prime(name, packing, model)
+            total = len(writer.plan)
             if progress is not None:
                 progress(len(writer.completed), total)
+            for unit in writer.pending:
+                result = compute_unit(writer.plan[unit], models, comm, unit_progress)
+                writer.commit(unit, result)
+                if progress is not None:
+                    progress(len(writer.completed), total)
+        except Exception:
+            if built and not writer.completed:
+                # this run created the catalog and it holds no result: a bad parameter
+                # found by the first computation leaves nothing behind
+                on_root(comm, lambda: path.unlink(missing_ok=True))
+            raise
     return Catalog.open(path, comm)
 
 
@@ -387,3 +406,69 @@ def xi_grid(lo: float, hi: float, n: int) -> list:
     if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi) or n < 2:
         raise InputError(f"an xi grid needs 0 < lo < hi (s) and n >= 2, got {lo}, {hi}, {n}")
     return [float(v) for v in np.geomspace(lo, hi, n)]
+
+
+#: The paper's damping times (s): Fig. 2 (0.08, 0.8 ms), Fig. 4 (four values),
+#: Fig. 5 (0.06 ms), Fig. 6 (M2 for increasing xi).
+PAPER_XI = {"fig2": [0.08e-3, 0.8e-3], "fig4": [0.02e-3, 0.06e-3, 0.2e-3, 0.6e-3],
+            "fig5": 0.06e-3, "fig6": [0.01e-3, 0.03e-3, 0.08e-3, 0.3e-3, 0.8e-3]}
+#: Undamped frequencies (rad/s) of the three modes traced in the paper's Fig. 4.
+PAPER_TRACED = [6.5e3, 10.2e3, 15e3]
+
+
+def paper_job(data_dir, quick: bool = False) -> dict:
+    """The job that reproduces the paper's figures on the shipped N = 14 and N = 400 packings.
+
+    N = 14 (stick, 84 dof): all modes at four xi (dense) and all 84 modes traced
+    in xi (Fig. 3); N = 400 (stick): all modes at the four xi of Fig. 4, the
+    three modes nearest the paper's traced frequencies plus a spread of others
+    (Figs. 4, 7), frequency-domain spectra (Figs. 2, 6), the modal spectrum at
+    0.06 ms (Fig. 5) and DEM shaking at 0.08 and 0.8 ms (Fig. 2). ``quick``
+    shrinks every grid (a smoke run; not the paper). Paths are those of
+    ``data_dir``; the undamped frequencies of all N = 14 modes are computed here.
+    """
+    data_dir = Path(data_dir)
+    n14, n400 = str(data_dir / "packing_N14.h5"), str(data_dir / "packing_N400.h5")
+    system = {"friction": "stick", "damping_model": "contact", "rattlers": "remove"}
+    n_xi, n_omega, n_dem = (8, 40, 2) if quick else (60, 300, 6)
+    trace_xi = xi_grid(1e-8, 2e-3, n_xi)
+    from .io.formats import read_packing
+
+    model14 = build_model(read_packing(n14), {"packing": n14, **system})
+    start14 = undamped_frequencies(model14)
+    spread = [float(w) for w in np.geomspace(1e3, 3e5, 4 if quick else 16)]
+    omega = [float(w) for w in np.geomspace(2e2, 3e4, n_omega)]
+    dem_omega = [float(w) for w in np.geomspace(1e3, 2e4, n_dem)]
+    tasks = [
+        {"kind": "modes", "system": "N14", "xi": PAPER_XI["fig4"], "solve": {"method": "dense"}},
+        {"kind": "trajectories", "system": "N14", "xi": trace_xi, "start": start14,
+         "block": 1},
+        {"kind": "modes", "system": "N400", "xi": PAPER_XI["fig4"],
+         "solve": {"method": "dense"}},
+        {"kind": "trajectories", "system": "N400", "xi": trace_xi,
+         "start": PAPER_TRACED + spread, "block": 1},
+        {"kind": "effective_mass", "system": "N400", "spectrum": "modal-0.06ms",
+         "xi": PAPER_XI["fig5"], "omega": omega, "method": "modal", "block": n_omega},
+    ]
+    for xi in sorted(set(PAPER_XI["fig6"]) | set(PAPER_XI["fig2"])):
+        tasks.append({"kind": "effective_mass", "system": "N400",
+                      "spectrum": f"direct-{xi * 1e3:g}ms", "xi": xi, "omega": omega,
+                      "method": "direct", "block": 50})
+    for xi in PAPER_XI["fig2"]:
+        tasks.append({"kind": "shake", "system": "N400", "spectrum": f"dem-{xi * 1e3:g}ms",
+                      "xi": xi, "omega": dem_omega, "block": 1})
+    return {"systems": {"N14": {"packing": n14, **system}, "N400": {"packing": n400, **system}},
+            "tasks": tasks}
+
+
+def undamped_frequencies(model) -> list:
+    """Every undamped frequency omega_n0 of ``model``, rad/s, ascending (all n_dof modes).
+
+    Zero modes (below 1e-6 of the largest frequency: floppy motions) are left
+    out: they have no trajectory. Collective on the model's communicator.
+    """
+    from .modes import undamped_modes
+
+    w, _ = undamped_modes(model, nev=model.n_dof, target=0.0)
+    w = np.sort(np.asarray(w, dtype=float))
+    return [float(v) for v in w[w > 1e-6 * w.max()]]

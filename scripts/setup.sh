@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Set up granslepc on a Debian 12 machine: system packages (complex-scalar
-# PETSc/SLEPc with MUMPS, OpenMPI, mpi4py, h5py, numpy, scipy, matplotlib),
+# PETSc/SLEPc with MUMPS, OpenMPI, mpi4py, h5py, numpy, scipy, matplotlib, tqdm),
 # a venv in .venv that sees them, and granslepc installed into it (editable).
 # Idempotent: a second run checks and returns in about a second.
 set -euo pipefail
@@ -8,7 +8,7 @@ cd "$(dirname "$0")/.."
 
 APT_PACKAGES=(python3-petsc4py-complex python3-slepc4py-complex python3-petsc4py
               python3-slepc4py python3-mpi4py python3-h5py python3-numpy python3-scipy
-              python3-matplotlib python3-venv python3-pip openmpi-bin)
+              python3-matplotlib python3-tqdm python3-venv python3-pip openmpi-bin)
 PY=/usr/bin/python3
 VENV=.venv
 
