@@ -48,9 +48,9 @@ __all__ = ["TASK_KINDS", "plan", "run", "require", "compute_unit", "modeset_arra
 TASK_KINDS = ("modes", "trajectories", "effective_mass", "shake")
 #: The function each task kind needs: (module, name).
 FUNCTIONS = {"modes": ("granslepc.modes", "solve_modes"),
-             "trajectories": ("granslepc.continuation", "trace_modes"),
-             "effective_mass": ("granslepc.effective_mass", "effective_mass"),
-             "shake": ("granslepc.effective_mass", "shake")}
+             "trajectories": ("granslepc", "trace_modes"),
+             "effective_mass": ("granslepc", "effective_mass"),
+             "shake": ("granslepc", "shake")}
 _SYSTEM_KEYS = {"packing", "friction", "damping_model", "rattlers"}
 _SOLVE_KEYS = {"method", "nev", "target", "window", "tol", "vectors", "solver_parameters"}
 
@@ -265,11 +265,15 @@ def compute_unit(params: dict, models, comm=None, progress=None):
                   **options).to_arrays()
     if kind == "effective_mass":
         model = models.model(system).with_xi(params["xi"])
+        if params["method"] == "modal" and "modes" not in options:
+            # the modal sum over every mode of the model at this xi
+            options["modes"] = require("modes")(model, method="dense", vectors=True)
         return fn(model, np.array(params["omega"]), method=params["method"],
                   **options).to_arrays()
     if kind == "shake":
-        damping = Damping(models.writer.job["systems"][system].get("damping_model", "contact"),
-                          params["xi"])
+        spec = models.writer.job["systems"][system]
+        damping = Damping(spec.get("damping_model", "contact"), params["xi"])
+        options.setdefault("friction", spec.get("friction", "slip"))
         return fn(models.packing(system), damping=damping, omega=np.array(params["omega"]),
                   **options).to_arrays()
     raise InputError(f"unknown unit kind {kind!r}")
