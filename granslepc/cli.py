@@ -33,7 +33,8 @@ from pathlib import Path
 from . import __version__, data
 from .errors import GranslepcError, InputError
 
-__all__ = ["main", "build_parser", "default_packing_path", "DATA_DIR"]
+__all__ = ["main", "build_parser", "default_packing_path", "DATA_DIR", "split_petsc_options",
+           "insert_petsc_options", "PETSC_PREFIX"]
 
 DATA_DIR = data.DIRECTORY
 #: Prefix of the PETSc/SLEPc options the command line passes through.
@@ -58,8 +59,12 @@ class _Parser(argparse.ArgumentParser):
 # helpers
 # =============================================================================
 
-def _split_petsc(argv):
-    """Separate ``-gs_name [value]`` PETSc options from the rest of ``argv``."""
+def split_petsc_options(argv):
+    """Separate ``-gs_name [value]`` PETSc options from the rest of ``argv``.
+
+    Returns ``(rest, options)`` with options a list of ``(name, value or None)``,
+    names without the leading dash.
+    """
     rest, options = [], []
     i = 0
     while i < len(argv):
@@ -86,7 +91,8 @@ def _is_option(tok):
         return True
 
 
-def _apply_petsc(options):
+def insert_petsc_options(options):
+    """Put ``(name, value)`` pairs into the PETSc options database (the solvers read it)."""
     if not options:
         return
     from ._petsc import PETSc
@@ -171,20 +177,20 @@ def _nonnegative(text):
     return v
 
 
-def _system_name(path):
-    stem = Path(path).stem
-    return stem[len("packing_"):] if stem.startswith("packing_") and len(stem) > 8 else stem
-
-
 def _system(args):
     from .io.formats import format_of
+    from .jobs import system_spec
 
     path = Path(args.packing)
     format_of(path)  # a readable format, by name
     if not path.exists():
         raise InputError(f"packing file {path} does not exist")
-    return {"packing": str(path), "friction": args.friction, "damping_model": args.damping,
-            "rattlers": args.rattlers}
+    return system_spec(path, args.friction, args.damping, args.rattlers)
+
+
+def _name(args):
+    from .jobs import system_name
+    return args.system or system_name(args.packing)
 
 
 def _run_job(args, job, desc):
@@ -275,11 +281,9 @@ def _cmd_modes(args) -> int:
         raise InputError("--nev and --target-rad-s go together")
     elif args.nev is not None:
         solve.update(nev=args.nev, target=args.target_rad_s)
-    name = args.system or _system_name(args.packing)
-    job = {"systems": {name: _system(args)},
-           "tasks": [{"kind": "modes", "system": name, "xi": [x * 1e-3 for x in args.xi_ms],
-                      "solve": solve}]}
-    _run_job(args, job, "mode sets")
+    from .jobs import modes_job
+    _run_job(args, modes_job(_name(args), _system(args), [x * 1e-3 for x in args.xi_ms],
+                             solve), "mode sets")
     return 0
 
 
@@ -289,24 +293,16 @@ def _cmd_trace(args) -> int:
     _catalog_output(args)
     lo, hi = args.xi_ms
     xi = jobs.xi_grid(lo * 1e-3, hi * 1e-3, args.steps)
-    name = args.system or _system_name(args.packing)
     system = _system(args)
     if args.all and args.start_rad_s:
         raise InputError("give either --start-rad-s or --all")
-    jobs.require("trajectories")
-    if args.all:
-        from .io.formats import read_packing
-        start = jobs.undamped_frequencies(jobs.build_model(read_packing(system["packing"]),
-                                                           system))
-    elif args.start_rad_s:
-        start = list(args.start_rad_s)
-    else:
+    if not (args.all or args.start_rad_s):
         raise InputError("say which modes to trace: --start-rad-s W... or --all")
-    task = {"kind": "trajectories", "system": name, "xi": xi, "start": start,
-            "block": args.block}
-    if args.tol is not None:
-        task["options"] = {"tol": args.tol}
-    _run_job(args, {"systems": {name: system}, "tasks": [task]}, "traced modes")
+    jobs.require("trajectories")
+    options = None if args.tol is None else {"tol": args.tol}
+    job = jobs.trace_job(_name(args), system, xi, "all" if args.all else args.start_rad_s,
+                         args.block, options)
+    _run_job(args, job, "traced modes")
     return 0
 
 
@@ -325,14 +321,11 @@ def _cmd_effmass(args) -> int:
     from . import jobs
 
     _catalog_output(args)
-    name = args.system or _system_name(args.packing)
-    omega = _frequencies(args)
+    system, omega = _system(args), _frequencies(args)
     jobs.require("effective_mass")
-    tasks = [{"kind": "effective_mass", "system": name, "xi": x * 1e-3, "omega": omega,
-              "method": args.method, "spectrum": f"{args.method}-{x:g}ms",
-              "block": len(omega) if args.method == "modal" else args.block}
-             for x in args.xi_ms]
-    _run_job(args, {"systems": {name: _system(args)}, "tasks": tasks}, "frequency blocks")
+    job = jobs.effective_mass_job(_name(args), system, [x * 1e-3 for x in args.xi_ms], omega,
+                                  args.method, args.block)
+    _run_job(args, job, "frequency blocks")
     return 0
 
 
@@ -340,14 +333,11 @@ def _cmd_shake(args) -> int:
     from . import jobs
 
     _catalog_output(args)
-    name = args.system or _system_name(args.packing)
-    omega = _frequencies(args)
+    system, omega = _system(args), _frequencies(args)
     jobs.require("shake")
-    options = {} if args.amplitude_m is None else {"amplitude": args.amplitude_m}
-    tasks = [{"kind": "shake", "system": name, "xi": x * 1e-3, "omega": omega,
-              "spectrum": f"dem-{x:g}ms", "block": 1, "options": options}
-             for x in args.xi_ms]
-    _run_job(args, {"systems": {name: _system(args)}, "tasks": tasks}, "shaken frequencies")
+    job = jobs.shake_job(_name(args), system, [x * 1e-3 for x in args.xi_ms], omega,
+                         args.amplitude_m)
+    _run_job(args, job, "shaken frequencies")
     return 0
 
 
@@ -676,7 +666,7 @@ def main(argv=None) -> int:
     """Run the command line; returns the exit status (0 success, 2 error, 141 closed pipe)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
-    rest, petsc_options = _split_petsc(argv)
+    rest, petsc_options = split_petsc_options(argv)
     try:
         args = parser.parse_args(rest)
     except _BadUsage as exc:
@@ -686,7 +676,7 @@ def main(argv=None) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     try:
-        _apply_petsc(petsc_options)
+        insert_petsc_options(petsc_options)
         return args.func(args)
     except BrokenPipeError:  # output piped into e.g. head: not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -43,7 +43,9 @@ from .errors import CatalogError, InputError
 from .io.catalog import Catalog, CatalogWriter, unit_name
 
 __all__ = ["TASK_KINDS", "plan", "run", "require", "compute_unit", "modeset_arrays",
-           "FUNCTIONS", "paper_job", "missing", "xi_grid", "build_model"]
+           "FUNCTIONS", "paper_job", "missing", "xi_grid", "build_model", "system_spec",
+           "modes_job", "trace_job", "effective_mass_job", "shake_job", "system_name",
+           "undamped_frequencies"]
 
 TASK_KINDS = ("modes", "trajectories", "effective_mass", "shake")
 #: The function each task kind needs: (module, name).
@@ -410,6 +412,66 @@ def xi_grid(lo: float, hi: float, n: int) -> list:
     if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi) or n < 2:
         raise InputError(f"an xi grid needs 0 < lo < hi (s) and n >= 2, got {lo}, {hi}, {n}")
     return [float(v) for v in np.geomspace(lo, hi, n)]
+
+
+def system_name(packing_path) -> str:
+    """A system's default name: the packing file's stem without ``packing_`` (``N14``)."""
+    stem = Path(packing_path).stem
+    return stem[len("packing_"):] if stem.startswith("packing_") and len(stem) > 8 else stem
+
+
+def system_spec(packing, friction="stick", damping_model="contact", rattlers="remove") -> dict:
+    """A job's system: the packing file and the model's parameters (see LinearModel)."""
+    return {"packing": str(packing), "friction": friction, "damping_model": damping_model,
+            "rattlers": rattlers}
+
+
+def _job(name, system, tasks):
+    return {"systems": {name: system}, "tasks": tasks}
+
+
+def modes_job(name: str, system: dict, xi, solve=None) -> dict:
+    """Mode sets at each xi (s); ``solve``: solve_modes options (method, nev, target, ...)."""
+    return _job(name, system, [{"kind": "modes", "system": name,
+                                "xi": [float(x) for x in xi], "solve": dict(solve or {})}])
+
+
+def trace_job(name: str, system: dict, xi, start, block: int = 1, options=None,
+              comm=None) -> dict:
+    """Trajectories over the xi grid (s) of the modes nearest each ``start`` (rad/s).
+
+    ``start="all"``: every mode, its undamped frequencies computed here (dense;
+    collective on comm).
+    """
+    if isinstance(start, str):
+        if start != "all":
+            raise InputError(f"start must be frequencies in rad/s or 'all', got {start!r}")
+        from .io.formats import read_packing
+        start = undamped_frequencies(build_model(read_packing(system["packing"], comm=comm),
+                                                 system, comm))
+    task = {"kind": "trajectories", "system": name, "xi": [float(x) for x in xi],
+            "start": [float(w) for w in start], "block": block}
+    if options:
+        task["options"] = dict(options)
+    return _job(name, system, [task])
+
+
+def effective_mass_job(name: str, system: dict, xi, omega, method="direct",
+                       block: int = 50) -> dict:
+    """One effective-mass spectrum per xi (s) at the frequencies ``omega`` (rad/s)."""
+    omega = [float(w) for w in omega]
+    return _job(name, system, [
+        {"kind": "effective_mass", "system": name, "xi": float(x), "omega": omega,
+         "method": method, "spectrum": f"{method}-{x * 1e3:g}ms",
+         "block": len(omega) if method == "modal" else block} for x in xi])
+
+
+def shake_job(name: str, system: dict, xi, omega, amplitude=None) -> dict:
+    """One DEM shaking spectrum per xi (s), one unit per frequency (rad/s)."""
+    options = {} if amplitude is None else {"amplitude": float(amplitude)}
+    return _job(name, system, [
+        {"kind": "shake", "system": name, "xi": float(x), "omega": [float(w) for w in omega],
+         "spectrum": f"dem-{x * 1e3:g}ms", "block": 1, "options": options} for x in xi])
 
 
 #: The paper's damping times (s): Fig. 2 (0.08, 0.8 ms), Fig. 4 (four values),

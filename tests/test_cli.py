@@ -306,7 +306,7 @@ def test_readme_command_line_examples_are_valid():
     assert {c.split()[1] for c in commands} >= set(SUBCOMMANDS)
     parser = cli.build_parser()
     for c in commands:
-        rest, _ = cli._split_petsc(shlex.split(c, comments=True)[1:])
+        rest, _ = cli.split_petsc_options(shlex.split(c, comments=True)[1:])
         parser.parse_args(rest)
 
 
