@@ -493,6 +493,16 @@ def _model_options(s, job=True):
                                         "the packing file name, e.g. N14)")
 
 
+def _spectrum_options(s):
+    s.add_argument("packing", help="packing file")
+    s.add_argument("--xi-ms", type=_nonnegative, nargs="+", required=True, metavar="XI",
+                   help="damping times in ms (one spectrum each)")
+    s.add_argument("--omega-rad-s", type=_positive(), nargs="+", required=True,
+                   metavar="OMEGA", help="drive frequencies in rad/s, or LO HI with --points")
+    s.add_argument("--points", type=_positive(int), help="geometric grid of this many "
+                                                          "frequencies from LO to HI")
+
+
 def _catalog_options(s):
     s.add_argument("--out", required=True, metavar="CATALOG.h5", help="catalog file to write")
     s.add_argument("--resume", action="store_true",
@@ -580,13 +590,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = add("effmass", "effective mass of the pack on the shaken cup, into a catalog",
             _example("granslepc effmass data/packing_N400.h5 --xi-ms 0.08 0.8 --omega-rad-s "
                      "200 3e4 --points 300 --out meff.h5"), _cmd_effmass)
-    s.add_argument("packing", help="packing file")
-    s.add_argument("--xi-ms", type=_nonnegative, nargs="+", required=True, metavar="XI",
-                   help="damping times in ms (one spectrum each)")
-    s.add_argument("--omega-rad-s", type=_positive(), nargs="+", required=True,
-                   metavar="OMEGA", help="frequencies in rad/s, or LO HI with --points")
-    s.add_argument("--points", type=_positive(int), help="geometric grid of this many "
-                                                          "frequencies from LO to HI")
+    _spectrum_options(s)
     s.add_argument("--method", choices=("direct", "modal"), default="direct",
                    help="direct solves (default) or the modal sum")
     s.add_argument("--block", type=_positive(int), default=50,
@@ -597,12 +601,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = add("shake", "shake the cup in the DEM and measure the effective mass, into a catalog",
             _example("granslepc shake data/packing_N400.h5 --xi-ms 0.08 --omega-rad-s 2e3 5e3 "
                      "1e4 --out dem.h5"), _cmd_shake)
-    s.add_argument("packing", help="packing file")
-    s.add_argument("--xi-ms", type=_nonnegative, nargs="+", required=True, metavar="XI",
-                   help="damping times in ms (one spectrum each)")
-    s.add_argument("--omega-rad-s", type=_positive(), nargs="+", required=True,
-                   metavar="OMEGA", help="drive frequencies in rad/s, or LO HI with --points")
-    s.add_argument("--points", type=_positive(int), help="geometric grid from LO to HI")
+    _spectrum_options(s)
     s.add_argument("--amplitude-m", type=_positive(), help="cup amplitude in m")
     _catalog_options(s)
     _model_options(s)

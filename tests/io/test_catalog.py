@@ -16,7 +16,7 @@ from granslepc import jobs
 from granslepc.errors import CatalogError, InputError
 from granslepc.io import catalog, integrity
 from granslepc.io.catalog import Catalog, CatalogWriter
-from tests.io.test_integrity import damaged_copies
+from tests.io.test_integrity import damaged_copies, open_each
 from tests.test_packing import make_packing
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -154,33 +154,12 @@ def test_unsealed_or_foreign_files_are_not_catalogs(tmp_path):
         Catalog.open(tmp_path / "missing.h5")
 
 
-OPENER = textwrap.dedent("""
-    import json, sys
-    from granslepc import CatalogError
-    from granslepc.io.catalog import Catalog
-    out = {}
-    for path in sys.argv[1:]:
-        try:
-            Catalog.open(path)
-            out[path] = ["opened", ""]
-        except CatalogError as exc:
-            out[path] = ["CatalogError", str(exc)]
-        except BaseException as exc:
-            out[path] = [type(exc).__name__, str(exc)]
-    print(json.dumps(out))
-""")
-
-
 def test_damaged_or_truncated_catalog_gives_catalog_error(tmp_path):
     good = tmp_path / "good.h5"
     with small_writer(good) as w:
         w.commit("systems/S/modes/0000", fake_modes(0))
     paths = damaged_copies(good, tmp_path, seed=3)
-    # a subprocess: a crash inside HDF5 would end it with a signal and fail the test
-    res = subprocess.run([sys.executable, "-c", OPENER, *map(str, paths)],
-                         capture_output=True, text=True)
-    assert res.returncode == 0, f"the reader died ({res.returncode}): {res.stderr[-2000:]}"
-    outcome = json.loads(res.stdout)
+    outcome = open_each(paths, "Catalog.open", "CatalogError")
     assert len(outcome) == len(paths) >= 21
     wrong = {p: o for p, o in outcome.items() if o[0] != "CatalogError"}
     assert not wrong, wrong

@@ -48,31 +48,36 @@ def damaged_copies(good, directory, seed=0):
     return [p for p, _ in files]
 
 
-LOADER = textwrap.dedent("""
-    import json, sys
-    from granslepc import Packing, PackingFileError
-    out = {}
-    for path in sys.argv[1:]:
-        try:
-            Packing.load(path)
-            out[path] = ["loaded", ""]
-        except PackingFileError as exc:
-            out[path] = ["PackingFileError", str(exc)]
-        except BaseException as exc:
-            out[path] = [type(exc).__name__, str(exc)]
-    print(json.dumps(out))
-""")
+def open_each(paths, opener, error):
+    """``opener(path)`` for each path in a subprocess (a crash inside HDF5 would end it with a
+    signal and fail the test): {path: [outcome, message]}, outcome "opened", ``error`` or the
+    name of any other exception."""
+    script = textwrap.dedent(f"""
+        import json, sys
+        import granslepc
+        from granslepc.io.catalog import Catalog
+        out = {{}}
+        for path in sys.argv[1:]:
+            try:
+                {opener}(path)
+                out[path] = ["opened", ""]
+            except granslepc.{error} as exc:
+                out[path] = ["{error}", str(exc)]
+            except BaseException as exc:
+                out[path] = [type(exc).__name__, str(exc)]
+        print(json.dumps(out))
+    """)
+    res = subprocess.run([sys.executable, "-c", script, *map(str, paths)],
+                         capture_output=True, text=True)
+    assert res.returncode == 0, f"the reader died ({res.returncode}): {res.stderr[-2000:]}"
+    return json.loads(res.stdout)
 
 
 def test_damaged_or_truncated_packing_file_gives_packing_file_error(tmp_path):
     good = tmp_path / "good.h5"
     make_packing(n=40, seed=5).save(good)
     paths = damaged_copies(good, tmp_path)
-    # in a subprocess: a crash inside HDF5 would end it with a signal and fail here
-    res = subprocess.run([sys.executable, "-c", LOADER, *map(str, paths)],
-                         capture_output=True, text=True)
-    assert res.returncode == 0, f"the loader died ({res.returncode}): {res.stderr[-2000:]}"
-    outcome = json.loads(res.stdout)
+    outcome = open_each(paths, "granslepc.Packing.load", "PackingFileError")
     wrong = {p: o for p, o in outcome.items() if o[0] != "PackingFileError"}
     assert not wrong, wrong
     for path, (_, message) in outcome.items():
