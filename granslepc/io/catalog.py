@@ -591,7 +591,9 @@ class Catalog:
 
     @classmethod
     def open(cls, path, comm=None) -> Catalog:
-        """Read the catalog ``path`` (rank 0 reads, every rank gets it).
+        """Read the catalog ``path``: with ``comm``, rank 0 reads and every rank gets it.
+
+        Without ``comm`` the calling process reads it alone.
 
         Raises
         ------
@@ -601,6 +603,8 @@ class Catalog:
 
         Collective on comm.
         """
+        if comm is None:
+            return _read_catalog(Path(path))
         return on_root(comm, lambda: _read_catalog(Path(path)))
 
     # ------------------------------------------------------------------ contents
@@ -738,7 +742,9 @@ class Catalog:
         for s in self._systems:
             pk = self.packing(s)
             model = self.model_parameters(s)
-            shown = ", ".join(f"{k}={v}" for k, v in model.items() if not isinstance(v, np.ndarray))
+            shown = ", ".join(f"{k} {model[k]}" for k in ("friction", "damping_model",
+                                                           "n_dof", "packing_source")
+                              if k in model)
             lines.append(f"system {s}: {pk.n_mobile} mobile + {pk.n_fixed} wall grains; {shown}")
             sets = self.mode_arrays(s)
             if sets:
