@@ -1,6 +1,6 @@
 """Effective mass M~(omega) of a packing on the shaken cup at several xi, into a catalog, under MPI.
 
-    mpiexec -n 4 python drivers/effective_mass.py data/packing_N400.h5 --out meff.h5 \
+    mpiexec -n 4 python drivers/effective_mass.py N400 --out meff.h5 \
         --xi-ms 0.08 0.8 --omega-rad-s 200 3e4 --points 300 [-gs_meff_ksp_type preonly]
 
 One spectrum per xi, computed in blocks of frequencies (--block), each block a
@@ -35,6 +35,7 @@ def main(packing: str, out: str, xi_ms: list[float], omega_rad_s: tuple[float, f
     if not (0 < lo < hi and points >= 2):
         raise InputError(f"--omega-rad-s LO HI needs 0 < LO < HI and --points >= 2, got "
                          f"{omega_rad_s}, {points}")
+    packing = jobs.resolve_packing(packing)
     system = jobs.system_spec(packing, friction, damping)
     job = jobs.effective_mass_job(jobs.system_name(packing), system,
                                   [x * 1e-3 for x in xi_ms], np.geomspace(lo, hi, points),

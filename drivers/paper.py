@@ -20,12 +20,12 @@ from pathlib import Path
 
 from _driver import run_driver
 
-from granslepc import InputError, jobs
+from granslepc import InputError, data, jobs
 from granslepc._mpi import mpi_comm, on_root
 from granslepc._petsc import PETSc
 from granslepc.io.catalog import Catalog
 
-DATA = Path(__file__).resolve().parent.parent / "data"
+DATA = data.DIRECTORY
 
 
 def main(out_dir: str = "paper", data_dir: str = str(DATA), quick: bool = False,

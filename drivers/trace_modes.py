@@ -1,13 +1,13 @@
 """Trace modes of a packing in xi up to critical damping, into a catalog, under MPI.
 
-    mpiexec -n 4 python drivers/trace_modes.py data/packing_N400.h5 --out traj.h5 \
+    mpiexec -n 4 python drivers/trace_modes.py N400 --out traj.h5 \
         --xi-ms 1e-5 2 --steps 60 --start-rad-s 6.5e3 10.2e3 15e3 [-gs_trace_ksp_type preonly]
 
 Each traced mode is one unit of work committed to the catalog (docs/catalog.md)
 as soon as it is done; a killed run continues with --resume. PETSc/SLEPc
 options with the prefix -gs_trace_ reach the continuation's solvers.
 
-Things to try: --all on data/packing_N14.h5 (every mode); --friction slip;
+Things to try: --all on N14 (every mode); --friction slip;
 --damping proportional (the trajectories are then circles, xi_c = 2/omega_n0);
 -gs_trace_mat_mumps_icntl_14 50.
 """
@@ -30,6 +30,7 @@ def main(packing: str, out: str, xi_ms: tuple[float, float] = (1e-5, 2.0), steps
          resume: bool = False, comm=None) -> Catalog:
     """Trace the modes nearest ``start_rad_s`` (or all) over a geometric xi grid (ms)."""
     jobs.require("trajectories")
+    packing = jobs.resolve_packing(packing)
     system = jobs.system_spec(packing, friction, damping)
     xi = jobs.xi_grid(xi_ms[0] * 1e-3, xi_ms[1] * 1e-3, steps)
     start = "all" if all_modes else start_rad_s

@@ -39,6 +39,8 @@ __all__ = ["main", "build_parser", "default_packing_path", "DATA_DIR", "split_pe
 DATA_DIR = data.DIRECTORY
 #: Prefix of the PETSc/SLEPc options the command line passes through.
 PETSC_PREFIX = "-gs_"
+PACKING_HELP = ("packing file (.h5, .xyz/.extxyz, LAMMPS .data/.dump), or the name of a "
+                "shipped packing: N14, N400")
 
 
 def default_packing_path(n_mobile: int = 400) -> Path:
@@ -179,9 +181,9 @@ def _nonnegative(text):
 
 def _system(args):
     from .io.formats import format_of
-    from .jobs import system_spec
+    from .jobs import resolve_packing, system_spec
 
-    path = Path(args.packing)
+    path = resolve_packing(args.packing)
     format_of(path)  # a readable format, by name
     if not path.exists():
         raise InputError(f"packing file {path} does not exist")
@@ -189,8 +191,8 @@ def _system(args):
 
 
 def _name(args):
-    from .jobs import system_name
-    return args.system or system_name(args.packing)
+    from .jobs import resolve_packing, system_name
+    return args.system or system_name(resolve_packing(args.packing))
 
 
 def _run_job(args, job, desc):
@@ -347,14 +349,14 @@ def _cmd_paper(args) -> int:
     out_dir = Path(args.out_dir)
     if not out_dir.parent.is_dir():
         raise InputError(f"cannot write into {out_dir}: {out_dir.parent} does not exist")
-    gone = jobs.missing({"tasks": [{"kind": k} for k in jobs.TASK_KINDS]})
-    if gone:
-        raise InputError(f"the paper's job needs {', '.join(gone)}, which this granslepc "
-                         f"({__version__}) does not have yet")
     data = Path(args.data_dir)
     for n in (14, 400):
         if not (data / f"packing_N{n}.h5").exists():
             raise InputError(f"{data} has no packing_N{n}.h5 (the shipped packings)")
+    gone = jobs.missing({"tasks": [{"kind": k} for k in jobs.TASK_KINDS]})
+    if gone:
+        raise InputError(f"the paper's job needs {', '.join(gone)}, which this granslepc "
+                         f"({__version__}) does not have yet")
     out_dir.mkdir(exist_ok=True)
     args.out = str(out_dir / "paper.h5")
     _catalog_output(args)
@@ -386,6 +388,9 @@ def _cmd_figures(args) -> int:
 
 
 def _cmd_info(args) -> int:
+    from .jobs import resolve_packing
+
+    args.file = str(resolve_packing(args.file))
     if _kind_of_file(args.file) == "catalog":
         from .io.catalog import Catalog
         print(Catalog.open(args.file).summary())
@@ -400,6 +405,8 @@ def _cmd_info(args) -> int:
 def _cmd_export(args) -> int:
     from . import jobs
     from .io.xdmf import write_mode_shapes
+
+    args.input = str(jobs.resolve_packing(args.input))
 
     out = _check_output(args.out, (".xdmf",))
     _check_output(out.with_suffix(".h5"), (".h5",))
@@ -455,10 +462,11 @@ def _cmd_export(args) -> int:
 
 def _cmd_convert(args) -> int:
     from .io.formats import WRITE_FORMATS, format_of, read_packing, write_packing
+    from .jobs import resolve_packing
 
     format_of(args.output, WRITE_FORMATS)
     _check_output(args.output, None)
-    packing = read_packing(args.input)
+    packing = read_packing(resolve_packing(args.input))
     write_packing(packing, args.output)
     print(f"wrote {args.output} ({packing.n_grains} grains)")
     return 0
@@ -494,7 +502,7 @@ def _model_options(s, job=True):
 
 
 def _spectrum_options(s):
-    s.add_argument("packing", help="packing file")
+    s.add_argument("packing", help=PACKING_HELP)
     s.add_argument("--xi-ms", type=_nonnegative, nargs="+", required=True, metavar="XI",
                    help="damping times in ms (one spectrum each)")
     s.add_argument("--omega-rad-s", type=_positive(), nargs="+", required=True,
@@ -518,7 +526,7 @@ def build_parser() -> argparse.ArgumentParser:
                             "Hertz-Mindlin linear dynamics, complex normal modes with "
                             "PETSc/SLEPc). PETSc/SLEPc options with the prefix -gs_ pass "
                             "through (e.g. -gs_modes_pep_type toar).",
-                epilog=_example("granslepc modes data/packing_N14.h5 --xi-ms 0.01 0.08 "
+                epilog=_example("granslepc modes N14 --xi-ms 0.01 0.08 "
                                 "--out modes.h5", "granslepc info modes.h5"))
     p.add_argument("--version", action="version", version=f"granslepc {__version__}")
     p.add_argument("-v", "--verbose", action="store_true", help="log progress of library code")
@@ -549,11 +557,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="minimum time between progress updates (default 0.5)")
 
     s = add("modes", "complex normal modes at each damping time xi, into a catalog",
-            _example("granslepc modes data/packing_N14.h5 --xi-ms 0.001 0.01 0.1 "
-                     "--out modes.h5", "granslepc modes data/packing_N400.h5 --xi-ms 0.06 "
+            _example("granslepc modes N14 --xi-ms 0.001 0.01 0.1 "
+                     "--out modes.h5", "granslepc modes N400 --xi-ms 0.06 "
                      "--nev 20 --target-rad-s 6.5e3 --out n400.h5 -gs_modes_pep_type toar"),
             _cmd_modes)
-    s.add_argument("packing", help="packing file (.h5, .xyz/.extxyz, LAMMPS .data/.dump)")
+    s.add_argument("packing", help=PACKING_HELP)
     s.add_argument("--xi-ms", type=_nonnegative, nargs="+", required=True, metavar="XI",
                    help="damping times in ms (one mode set each)")
     _catalog_options(s)
@@ -571,10 +579,10 @@ def build_parser() -> argparse.ArgumentParser:
     _model_options(s)
 
     s = add("trace", "trace modes in xi up to critical damping, into a catalog",
-            _example("granslepc trace data/packing_N14.h5 --xi-ms 1e-5 2 --steps 60 --all "
-                     "--out traj.h5", "granslepc trace data/packing_N400.h5 --xi-ms 1e-5 2 "
+            _example("granslepc trace N14 --xi-ms 1e-5 2 --steps 60 --all "
+                     "--out traj.h5", "granslepc trace N400 --xi-ms 1e-5 2 "
                      "--start-rad-s 6.5e3 10.2e3 15e3 --out traj400.h5"), _cmd_trace)
-    s.add_argument("packing", help="packing file")
+    s.add_argument("packing", help=PACKING_HELP)
     s.add_argument("--xi-ms", type=_positive(), nargs=2, required=True, metavar=("LO", "HI"),
                    help="range of damping times in ms (geometric grid)")
     s.add_argument("--steps", type=_positive(int), default=60, help="xi values (default 60)")
@@ -588,7 +596,7 @@ def build_parser() -> argparse.ArgumentParser:
     _model_options(s)
 
     s = add("effmass", "effective mass of the pack on the shaken cup, into a catalog",
-            _example("granslepc effmass data/packing_N400.h5 --xi-ms 0.08 0.8 --omega-rad-s "
+            _example("granslepc effmass N400 --xi-ms 0.08 0.8 --omega-rad-s "
                      "200 3e4 --points 300 --out meff.h5"), _cmd_effmass)
     _spectrum_options(s)
     s.add_argument("--method", choices=("direct", "modal"), default="direct",
@@ -599,7 +607,7 @@ def build_parser() -> argparse.ArgumentParser:
     _model_options(s)
 
     s = add("shake", "shake the cup in the DEM and measure the effective mass, into a catalog",
-            _example("granslepc shake data/packing_N400.h5 --xi-ms 0.08 --omega-rad-s 2e3 5e3 "
+            _example("granslepc shake N400 --xi-ms 0.08 --omega-rad-s 2e3 5e3 "
                      "1e4 --out dem.h5"), _cmd_shake)
     _spectrum_options(s)
     s.add_argument("--amplitude-m", type=_positive(), help="cup amplitude in m")
@@ -627,16 +635,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="file formats (default png pdf)")
 
     s = add("info", "what a packing file or a catalog holds",
-            _example("granslepc info data/packing_N400.h5", "granslepc info paper/paper.h5"),
+            _example("granslepc info N400", "granslepc info paper/paper.h5"),
             _cmd_info)
-    s.add_argument("file", help="packing file (.h5, .xyz/.extxyz, LAMMPS) or catalog")
+    s.add_argument("file", help="catalog, or " + PACKING_HELP)
 
     s = add("export", "packing and mode shapes for ParaView (XDMF + HDF5, the mode's "
                       "displacement as a point vector)",
             _example("granslepc export modes.h5 --modes 0 1 --xi-ms 0.01 --out shapes.xdmf",
-                     "granslepc export data/packing_N14.h5 --target-rad-s 1e5 --count 3 "
+                     "granslepc export N14 --target-rad-s 1e5 --count 3 "
                      "--xi-ms 0.001 --out n14.xdmf"), _cmd_export)
-    s.add_argument("input", help="catalog (modes written with --vectors) or packing file")
+    s.add_argument("input", help="catalog (modes written with --vectors), or " + PACKING_HELP)
     s.add_argument("--out", required=True, metavar="NAME.xdmf",
                    help="XDMF file (its data go to NAME.h5)")
     s.add_argument("--system", help="system of the catalog (default its first)")
@@ -651,9 +659,9 @@ def build_parser() -> argparse.ArgumentParser:
     _model_options(s, job=False)
 
     s = add("convert", "convert a packing between formats (.h5, .xyz/.extxyz, .vtp; LAMMPS "
-                       "input)", _example("granslepc convert data/packing_N14.h5 n14.xyz"),
+                       "input)", _example("granslepc convert N14 n14.xyz"),
             _cmd_convert)
-    s.add_argument("input", help="packing file to read")
+    s.add_argument("input", help=PACKING_HELP)
     s.add_argument("output", help="file to write (format from its extension)")
 
     s = add("petsc", "show the PETSc/SLEPc build in use", _example("granslepc petsc"),

@@ -3,7 +3,7 @@
 A *job* is a JSON dict naming the systems (a packing file and the model's
 parameters) and the *tasks* to compute for them::
 
-    {"systems": {"N14": {"packing": "data/packing_N14.h5", "friction": "stick",
+    {"systems": {"N14": {"packing": "/path/to/packing_N14.h5", "friction": "stick",
                          "damping_model": "contact", "rattlers": "remove"}},
      "tasks": [
         {"kind": "modes", "system": "N14", "xi": [1e-5, 8e-5],
@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from importlib import import_module
 from pathlib import Path
 
@@ -45,6 +46,7 @@ from .io.catalog import Catalog, CatalogWriter, unit_name
 __all__ = ["TASK_KINDS", "plan", "run", "require", "compute_unit", "modeset_arrays",
            "FUNCTIONS", "paper_job", "missing", "xi_grid", "build_model", "system_spec",
            "modes_job", "trace_job", "effective_mass_job", "shake_job", "system_name",
+           "resolve_packing",
            "undamped_frequencies"]
 
 TASK_KINDS = ("modes", "trajectories", "effective_mass", "shake")
@@ -412,6 +414,19 @@ def xi_grid(lo: float, hi: float, n: int) -> list:
     if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi) or n < 2:
         raise InputError(f"an xi grid needs 0 < lo < hi (s) and n >= 2, got {lo}, {hi}, {n}")
     return [float(v) for v in np.geomspace(lo, hi, n)]
+
+
+def resolve_packing(text) -> Path:
+    """A packing file named on a command line: an existing path, else a shipped packing's name.
+
+    ``"N400"`` (no such file here) is the shipped ``granslepc/data/packing_N400.h5``
+    (:func:`granslepc.data.packing_path`); anything else is returned as a path.
+    """
+    path = Path(text)
+    if not path.exists() and re.fullmatch(r"N\d+", str(text)):
+        from . import data
+        return data.packing_path(str(text))
+    return path
 
 
 def system_name(packing_path) -> str:

@@ -28,6 +28,7 @@ import pytest
 import granslepc
 from granslepc import Grains, GranslepcError, InputError, Packing, PackingFileError, cli
 from granslepc.dem import ProtocolSettings, generate_packing
+from granslepc.io import integrity
 from granslepc.io.formats import read_lammps_data, read_packing, write_packing
 from granslepc.model import Damping, LinearModel
 from granslepc.modes import damped_estimate, solve_modes, undamped_modes
@@ -37,7 +38,6 @@ from granslepc.problem import QuadraticEigenproblem
 MODES = "input validation in granslepc.modes"
 PROBLEM = "input validation in granslepc/problem.py"
 MODEL = "input validation in granslepc/model.py"
-PACKING_FILE = "granslepc/io/packing_file.py"
 
 
 @dataclass(frozen=True)
@@ -102,6 +102,10 @@ def files(tmp_path_factory, n14):
         (d / name).write_bytes(raw)
         with h5py.File(d / name, "a") as f:
             change(f)
+        integrity.seal(d / name)  # written so by a program that seals it: the checks behind
+    (d / "unsealed_edit.h5").write_bytes(raw)  # changed by another program: the seal breaks
+    with h5py.File(d / "unsealed_edit.h5", "a") as f:
+        f.attrs["schema_version"] = 99
     # one byte of the stored positions changed: a file that reads as valid but is not
     with h5py.File(good, "r") as f:
         offset = f["positions"].id.get_offset()
@@ -250,7 +254,7 @@ API = [
     Bad("read: empty extended XYZ", lambda files, out: read_packing(files / "empty.xyz"),
         PackingFileError, r"empty.xyz is empty"),
     Bad("read: empty HDF5 file", lambda files, out: read_packing(files / "empty.h5"),
-        PackingFileError, r"empty.h5 is not a readable HDF5 file"),
+        PackingFileError, r"empty.h5 is empty"),
     # -- impossible parameters
     Bad("Packing: negative radius", lambda files, out: _one(radii=[-1e-3]),
         InputError, r"radii of grain 0 is not positive"),
@@ -331,7 +335,10 @@ API = [
     Bad("read: a text file named .h5", lambda files, out: read_packing(files / "text.h5"),
         PackingFileError, r"text.h5 is not a readable HDF5 file"),
     Bad("read: truncated HDF5", lambda files, out: read_packing(files / "truncated.h5"),
-        PackingFileError, r"truncated.h5 is not a readable HDF5 file"),
+        PackingFileError, r"truncated.h5 is damaged \(truncated\)"),
+    Bad("read: edited by another program", lambda files, out:
+        read_packing(files / "unsealed_edit.h5"), PackingFileError,
+        r"unsealed_edit.h5 is damaged"),
     Bad("read: HDF5 of another program", lambda files, out: read_packing(files / "other.h5"),
         PackingFileError, r"not a granslepc packing file"),
     Bad("read: a newer schema", lambda files, out: read_packing(files / "newer.h5"),
@@ -345,11 +352,10 @@ API = [
     Bad("read: radii of the wrong length in the file", lambda files, out:
         read_packing(files / "short_radii.h5"), PackingFileError, r"radii must have shape"),
     Bad("read: invalid grain material in the file", lambda files, out:
-        read_packing(files / "bad_grains.h5"), PackingFileError, r"bad_grains.h5.*density",
-        defect=f"{PACKING_FILE}: InputError from Grains, without the file name"),
+        read_packing(files / "bad_grains.h5"), PackingFileError, r"bad_grains.h5.*density"),
     Bad("read: damaged bytes in the positions", lambda files, out:
         read_packing(files / "damaged_positions.h5"), PackingFileError,
-        r"damaged_positions.h5", defect=f"{PACKING_FILE}: no checksum, the change is silent"),
+        r"damaged_positions.h5 is damaged"),
     Bad("read: unknown extension", lambda files, out: read_packing(files / "packing.csv"),
         InputError, r"cannot tell the format of .*packing.csv"),
     Bad("read: truncated extended XYZ", lambda files, out: read_packing(files / "truncated.xyz"),
@@ -438,29 +444,31 @@ CLI = [
     BadCli("info: unknown extension", ("info", "{files}/packing.csv"), r"cannot tell the format"),
     BadCli("info: no file given", ("info",), r"the following arguments are required: file"),
     BadCli("info: invalid grain material", ("info", "{files}/bad_grains.h5"),
-           r"bad_grains.h5.*density", defect=f"{PACKING_FILE}: the message lacks the file"),
+           r"bad_grains.h5.*density"),
     BadCli("info: damaged positions", ("info", "{files}/damaged_positions.h5"),
-           r"damaged_positions.h5", defect=f"{PACKING_FILE}: no checksum, the change is silent"),
-    BadCli("paper: a packing that is not one", ("paper", "--packing", "{files}/other.h5"),
-           r"not a granslepc packing file"),
+           r"damaged_positions.h5 is damaged"),
+    BadCli("paper: a data directory without the packings", ("paper", "--data-dir", "{files}",
+                                                             "--out-dir", "{out}/p"),
+           r"has no packing_N14.h5"),
     BadCli("pack: zero grains", ("pack", "--grains", "0", "--seed", "1", "--out", "{out}/p.h5"),
            r"n_grains must be a positive integer, got 0"),
     BadCli("pack: negative seed", ("pack", "--grains", "5", "--seed", "-1", "--out",
                                    "{out}/p.h5"), r"seed must be a non-negative integer"),
     BadCli("pack: grain count a word", ("pack", "--grains", "abc", "--seed", "1", "--out",
                                         "{out}/p.h5"), r"--grains: invalid int value: 'abc'"),
-    BadCli("pack: NaN radius", ("pack", "--grains", "5", "--seed", "1", "--radius", "nan",
-                                "--out", "{out}/p.h5"), r"radius must be a finite positive"),
-    BadCli("pack: negative radius", ("pack", "--grains", "5", "--seed", "1", "--radius=-1e-3",
-                                     "--out", "{out}/p.h5"), r"radius must be a finite positive"),
+    BadCli("pack: NaN radius", ("pack", "--grains", "5", "--seed", "1", "--radius-m", "nan",
+                                "--out", "{out}/p.h5"), r"--radius-m: must be finite and > 0"),
+    BadCli("pack: negative radius", ("pack", "--grains", "5", "--seed", "1",
+                                     "--radius-m=-1e-3", "--out", "{out}/p.h5"),
+           r"--radius-m: must be finite and > 0"),
     BadCli("pack: output not HDF5", ("pack", "--grains", "5", "--seed", "1", "--out",
-                                     "{out}/p.txt"), r"--out must be an HDF5 file"),
+                                     "{out}/p.txt"), r"p.txt must end in .h5"),
     BadCli("pack: output in a missing directory", ("pack", "--grains", "5", "--seed", "1",
                                                    "--out", "{out}/no/p.h5"), r"does not exist"),
     BadCli("convert: unknown output format", ("convert", "{files}/good.h5", "{out}/p.csv"),
            r"cannot tell the format of .*p.csv"),
     BadCli("convert: damaged input", ("convert", "{files}/truncated.h5", "{out}/p.xyz"),
-           r"not a readable HDF5 file"),
+           r"truncated.h5 is damaged \(truncated\)"),
     BadCli("convert: truncated text input", ("convert", "{files}/truncated.xyz", "{out}/p.h5"),
            r"line 4: expected 3 atom lines"),
     BadCli("convert: output in a missing directory", ("convert", "{files}/good.h5",

@@ -16,13 +16,13 @@ import numpy as np
 import pytest
 
 import granslepc
-from granslepc import cli, jobs
+from granslepc import cli, data, jobs
 from granslepc.io.catalog import Catalog
 from tests.test_packing import make_packing
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = Path(sys.executable).parent / "granslepc"
-N14 = str(ROOT / "data" / "packing_N14.h5")
+N14 = str(data.packing_path("N14"))
 SUBCOMMANDS = ("pack", "modes", "trace", "effmass", "shake", "paper", "figures", "info",
                "export", "convert", "petsc")
 

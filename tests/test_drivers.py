@@ -13,12 +13,12 @@ from pathlib import Path
 
 import pytest
 
-from granslepc import jobs
+from granslepc import data, jobs
 from granslepc.io.catalog import Catalog
 
 ROOT = Path(__file__).resolve().parent.parent
 DRIVERS = ROOT / "drivers"
-N14 = str(ROOT / "data" / "packing_N14.h5")
+N14 = str(data.packing_path("N14"))
 ENV = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
        "OMPI_MCA_rmaps_base_oversubscribe": "1"}
 # generous: a hang (a rank left waiting) is what these limits catch, not slowness

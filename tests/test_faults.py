@@ -36,10 +36,6 @@ TIMEOUT = 300  # s: a subprocess that takes longer is hung (or the machine is); 
 GRACE = 10  # s: once every rank is in the call (0.15 s of work), all must have raised by then
 MPI_ENV = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
            "OMPI_MCA_rmaps_base_oversubscribe": "1"}
-WRITE_ERROR = ("granslepc/io/packing_file.py: a write error inside HDF5 (file too large, disk "
-               "full) ends the process with a segmentation fault in h5py's clean-up of the "
-               "failed file; writing the HDF5 image from memory (driver='core', "
-               "backing_store=False, then os.write of its bytes) would keep HDF5 off the disk")
 HANG = ("granslepc.modes: an exception on one rank inside solve_modes (the PEP solve, the "
         "refinement) leaves the other rank waiting in a collective call")
 
@@ -123,7 +119,8 @@ def test_sigkill_during_a_write_leaves_the_old_file(tmp_path, old_and_new, name,
     parts = leftovers(tmp_path, name)  # the killed write's temporary file
     assert len(parts) == 1
     if point in ("datasets", "flush"):  # before the completion flag: never reads as complete
-        with pytest.raises(PackingFileError, match="incomplete|lacks|not a readable"):
+        # empty (the image is still in memory) or unsealed: refused before HDF5 reads it
+        with pytest.raises(PackingFileError, match="empty|damaged|incomplete|lacks|not a readable"):
             read_packing(tmp_path / parts[0], format="hdf5")
     assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith(".")) == [name]
 
@@ -200,8 +197,9 @@ def test_write_error_in_a_text_writer(tmp_path, old_and_new, name):
     assert [p.name for p in tmp_path.iterdir()] == [name]
 
 
-@pytest.mark.xfail(strict=True, reason=WRITE_ERROR)
 def test_write_error_inside_hdf5(tmp_path, old_and_new):
+    # the HDF5 image is built in memory and written by plain file writes: the limit is an
+    # OSError of that write (it once ended the process inside h5py's clean-up)
     old, _ = old_and_new
     target, before, res = _write_over_limit(tmp_path, "target.h5", old)
     assert res.returncode == 0, f"exit status {res.returncode}: {res.stderr[-2000:]}"

@@ -17,12 +17,12 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from granslepc import cli, jobs
+from granslepc import cli, data, jobs
 from granslepc.figures import FIGURES, FigureDataError, draw_all
 from granslepc.io.catalog import Catalog, CatalogWriter, unit_name
 
 ROOT = Path(__file__).resolve().parent.parent
-N14 = str(ROOT / "data" / "packing_N14.h5")
+N14 = str(data.packing_path("N14"))
 SYSTEM = {"packing": N14, "friction": "stick", "damping_model": "proportional",
           "rattlers": "remove"}
 MODE_XI = [1e-6, 3e-6, 6e-6, 1e-5]                # s: below and across xi_c = 2/omega_n0

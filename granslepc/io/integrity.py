@@ -27,19 +27,21 @@ to accept it.
 Writers never touch the target until the new content is complete:
 :func:`atomic_path` writes to a temporary name in the target's directory,
 fsyncs and renames it onto the target; :func:`sealed_writer` creates a fresh
-sealed HDF5 file that way, :func:`sealed_update` copies an existing sealed
-file, lets the caller add to the copy and renames it back, so the target is
-always either the old or the new complete file.
+sealed HDF5 file that way, :func:`sealed_update` changes a copy of an existing
+sealed file and renames it back, so the target is always either the old or
+the new complete file. Both build the HDF5 image in memory and write it with
+plain file writes: an I/O error (disk full, file-size limit) is an ``OSError``
+of that write, never an error inside the HDF5 library.
 """
 
 from __future__ import annotations
 
 import contextlib
 import hashlib
+import io
 import os
 import re
 import secrets
-import shutil
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -134,6 +136,15 @@ def atomic_path(path):
     _fsync_dir(directory)
 
 
+def _block_for(content: bytes) -> bytes:
+    """The integrity block of an HDF5 image whose user block is ``content[:USERBLOCK]``."""
+    if content[USERBLOCK:USERBLOCK + len(HDF5_SIGNATURE)] != HDF5_SIGNATURE:
+        raise ValueError(f"no HDF5 superblock at byte {USERBLOCK}: the file was not created "
+                         f"with userblock_size={USERBLOCK}")
+    body = memoryview(content)[USERBLOCK:]
+    return _block(hashlib.sha256(body).hexdigest(), len(body))
+
+
 def seal(path) -> str:
     """Write the integrity block into the user block of the closed HDF5 file ``path``.
 
@@ -151,6 +162,14 @@ def seal(path) -> str:
         f.flush()
         os.fsync(f.fileno())
     return digest
+
+
+def _write_sealed(tmp: Path, image: bytes) -> None:
+    """Write the HDF5 ``image`` with its integrity block to ``tmp`` (plain file writes)."""
+    with open(tmp, "wb") as f:
+        f.write(_block_for(image))
+        f.write(memoryview(image)[USERBLOCK:])
+        f.flush()
 
 
 def verify(path, error=OSError, what="file") -> bool:
@@ -239,27 +258,31 @@ def open_verified(path, error=OSError, what="file", require_seal=False):
 def sealed_writer(path, **kwargs):
     """Create a new sealed HDF5 file at ``path`` atomically; yields the open h5py.File.
 
-    The file is written under a temporary name, closed, sealed (:func:`seal`),
-    fsynced and renamed onto ``path`` when the body completes; on any exception
-    nothing is left and an existing ``path`` is untouched. ``kwargs`` go to
-    ``h5py.File``.
+    The HDF5 file is built in memory (h5py on a ``BytesIO``), so HDF5 never
+    writes to the disk and a full disk or a file-size limit is a plain
+    ``OSError`` of the final write; the image is then sealed, written under a
+    temporary name, fsynced and renamed onto ``path``. On any exception nothing
+    is left and an existing ``path`` is untouched. ``kwargs`` go to ``h5py.File``.
     """
     import h5py
 
     with atomic_path(path) as tmp:
-        with h5py.File(tmp, "w", userblock_size=USERBLOCK, **kwargs) as f:
+        buffer = io.BytesIO()
+        with h5py.File(buffer, "w", userblock_size=USERBLOCK, **kwargs) as f:
             yield f
-        seal(tmp)
+        _write_sealed(tmp, buffer.getbuffer())
 
 
 @contextmanager
 def sealed_update(path, error=OSError, what="file"):
     """Add to the sealed HDF5 file ``path`` atomically; yields a writable h5py.File of a copy.
 
-    ``path`` is verified, copied to a temporary file, opened there in ``r+``
-    mode for the body, then resealed and renamed onto ``path``. A crash at any
+    ``path`` is verified and read into memory; the body changes that copy (h5py
+    on a ``BytesIO``, HDF5 never writes to the disk), which is then resealed,
+    written under a temporary name and renamed onto ``path``. A crash at any
     moment leaves ``path`` as it was before or as it is after, both complete.
-    Costs a copy and a hash of the whole file per update.
+    Costs a read, a hash and a write of the whole file per update, and memory
+    for two copies.
     """
     import h5py
 
@@ -267,7 +290,7 @@ def sealed_update(path, error=OSError, what="file"):
     if not verify(path, error, what):
         raise error(f"{path} has no granslepc integrity block; refusing to update it")
     with atomic_path(path) as tmp:
-        shutil.copyfile(path, tmp)
-        with h5py.File(tmp, "r+") as f:
+        buffer = io.BytesIO(path.read_bytes())
+        with h5py.File(buffer, "r+") as f:
             yield f
-        seal(tmp)
+        _write_sealed(tmp, buffer.getbuffer())

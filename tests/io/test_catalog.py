@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from granslepc import jobs
+from granslepc import data, jobs
 from granslepc.errors import CatalogError, InputError
 from granslepc.io import catalog, integrity
 from granslepc.io.catalog import Catalog, CatalogWriter
@@ -20,7 +20,7 @@ from tests.io.test_integrity import damaged_copies, open_each
 from tests.test_packing import make_packing
 
 ROOT = Path(__file__).resolve().parents[2]
-N14 = str(ROOT / "data" / "packing_N14.h5")
+N14 = str(data.packing_path("N14"))
 # Cheap units: all modes of N = 14 (stick, 84 dof) at several xi by the dense path,
 # from light damping to overdamped.
 XI = [1e-6, 1e-5, 3e-5, 1e-4, 3e-4, 1e-3]
@@ -194,9 +194,9 @@ KILLER = textwrap.dedent("""
 
     {"replace-before": lambda: trap(integrity.os, "replace"),
      "replace-after": lambda: trap(integrity.os, "replace", after=True),
-     "copied": lambda: trap(integrity.shutil, "copyfile", after=True),
+     "written": lambda: trap(integrity, "_write_sealed", after=True),
      "dataset": lambda: trap(h5py.Group, "create_dataset"),
-     "seal": lambda: trap(integrity, "seal"),
+     "sealing": lambda: trap(integrity, "_block_for"),
      "fsync": lambda: trap(integrity.os, "fsync"),
      "solve": lambda: trap(granslepc.modes, "solve_modes"),
      }[point]()
@@ -205,10 +205,11 @@ KILLER = textwrap.dedent("""
 """)
 
 # (where, which call): before the first rename (no catalog yet), after the third
-# rename (two units), with a unit's copy made, in the middle of writing a unit's
-# datasets, before sealing a unit, before an fsync, inside a solve.
-KILL_POINTS = [("replace-before", 1), ("replace-after", 3), ("copied", 2), ("dataset", 27),
-               ("seal", 4), ("fsync", 9), ("solve", 5)]
+# rename (two units), with a unit's temporary file written but not renamed, in the
+# middle of writing a unit's datasets, before sealing a unit, before an fsync, inside
+# a solve.
+KILL_POINTS = [("replace-before", 1), ("replace-after", 3), ("written", 2), ("dataset", 27),
+               ("sealing", 4), ("fsync", 9), ("solve", 5)]
 
 
 @pytest.fixture(scope="module")
