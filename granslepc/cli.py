@@ -684,16 +684,30 @@ def main(argv=None) -> int:
                         format="%(levelname)s %(name)s: %(message)s")
     try:
         insert_petsc_options(petsc_options)
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()  # a full disk or a closed pipe shows here, not at exit
     except BrokenPipeError:  # output piped into e.g. head: not an error of ours
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        _drop_stdout()
         return 141
     except (GranslepcError, OSError) as exc:
+        _drop_stdout()
         print(f"granslepc {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"granslepc {args.command}: interrupted", file=sys.stderr)
         return 130
+    return status
+
+
+def _drop_stdout():
+    """Flush stdout, or point it at /dev/null if it cannot be written.
+
+    The interpreter's flush at exit then cannot fail after the error was reported.
+    """
+    try:
+        sys.stdout.flush()
+    except OSError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
 
 
 if __name__ == "__main__":
