@@ -191,26 +191,8 @@ def plan(job: dict) -> list:
 # =============================================================================
 
 def modeset_arrays(ms, vectors: bool) -> dict:
-    """The ``to_arrays()`` dict of a ModeSet (keys as documented in docs/catalog.md).
-
-    Uses ``ModeSet.to_arrays`` where it exists. Collective (vectors are gathered).
-    """
-    if hasattr(ms, "to_arrays"):
-        d = ms.to_arrays()
-        if not vectors:
-            d.pop("vectors", None)
-        return d
-    d = {"omega": np.array(ms.omega), "backward_error": np.array(ms.backward_error),
-         "condition": np.array(ms.condition), "flagged": np.array(ms.flagged, dtype=bool),
-         "method": str(ms.method), "tol": float(ms.tol), "is_half": bool(ms.is_half),
-         "frequency_unit": float(ms.frequency_unit), "zero_modes": int(ms.zero_modes),
-         "provenance": json.dumps({"options": ms.options, "count": ms.count},
-                                  sort_keys=True, default=str)}
-    if ms.omega_n0 is not None:
-        d["omega_n0"] = np.array(ms.omega_n0)
-    if vectors:
-        d["vectors"] = ms.gather_vectors()
-    return d
+    """``ms.to_arrays(vectors=vectors)``: the record stored for a mode set. Collective."""
+    return ms.to_arrays(vectors=vectors)
 
 
 class _Models:

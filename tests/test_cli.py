@@ -157,7 +157,12 @@ def test_trace_effmass_shake(command, kind, capsys, tmp_path):
         assert list(tmp_path.iterdir()) == []
     else:
         assert status == 0, err
-        assert Catalog.open(out).is_complete
+        cat = Catalog.open(out)
+        assert cat.is_complete
+        if kind != "trajectories":  # the stored spectrum rebuilds the library's object
+            spectrum = cat.effective_mass("N14", cat.spectra("N14")[0])
+            assert len(spectrum) == {"effective_mass": 4, "shake": 1}[kind]
+            assert spectrum.xi == 0.08e-3
     bad = {"trace": ["--xi-ms", "1", "1e-5", "--start-rad-s", "1e5"],
            "effmass": ["--xi-ms", "0.08", "--omega-rad-s", "2e5", "1e4", "--points", "4"],
            "shake": ["--xi-ms", "0.08", "--omega-rad-s", "-1e5"]}[command]

@@ -264,6 +264,8 @@ def test_mode_catalog_holds_what_the_solver_returned(reference):
     direct = solve_modes(model, method="dense")
     _, stored = reference.mode_arrays("N14")[2]
     assert np.array_equal(stored["omega"], direct.omega)
+    # the object from_arrays rebuilds equals the solver's (asked the same: no vectors kept)
+    assert reference.modes("N14", XI[2]) == solve_modes(model, method="dense", vectors=False)
     # solve_modes' contract: every pair within max(tol / 100, 64 eps)
     assert stored["backward_error"].max() <= max(stored["tol"] / 100, 64 * np.finfo(float).eps)
     assert reference.model_parameters("N14")["n_dof"] == 84
