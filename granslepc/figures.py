@@ -330,7 +330,16 @@ def figure_residues(cat, system=None, xi=FIG5_XI):
     re = np.linspace(0, 1.1 * max(w.real[big].max(), 1e-12), 300)
     ax.plot(re, -(x / 2) * (re * KRAD) ** 2 / KRAD, "k--", lw=1,
             label=r"Im $\omega$ = $-(\xi/2)$ Re $\omega^2$")
-    _complex_axes(ax, poles[big])
+    # frame the underdamped modes (off the imaginary axis), as the paper does; overdamped
+    # ones far down the axis are left outside the frame and counted in a note
+    under = big & (np.abs(poles.real) > 1e-6 * np.abs(poles))
+    framed = poles[under] if under.any() else poles[big]
+    _complex_axes(ax, framed)
+    lo = 1.08 * min(framed.imag.min(), -1e-12) / KRAD
+    hidden = int(np.sum(w.imag < lo))
+    if hidden:
+        ax.text(0.98, 0.02, f"{hidden} overdamped modes further down the axis not shown",
+                ha="right", va="bottom", transform=ax.transAxes, fontsize=7, color="0.4")
     ax.legend(fontsize=8, loc="lower left")
     ax.set_title(f"{_label_n(cat, s)}: modes at xi = {x / MS:g} ms sized by residue")
     return fig
