@@ -47,7 +47,7 @@ __all__ = ["TASK_KINDS", "plan", "run", "require", "compute_unit", "modeset_arra
            "FUNCTIONS", "paper_job", "missing", "xi_grid", "build_model", "system_spec",
            "modes_job", "trace_job", "effective_mass_job", "shake_job", "system_name",
            "resolve_packing",
-           "undamped_frequencies"]
+           "undamped_frequencies", "nearest_undamped"]
 
 TASK_KINDS = ("modes", "trajectories", "effective_mass", "shake")
 #: The function each task kind needs: (module, name).
@@ -487,19 +487,25 @@ def paper_job(data_dir, quick: bool = False) -> dict:
     three modes nearest the paper's traced frequencies plus a spread of others
     (Figs. 4, 7), frequency-domain spectra (Figs. 2, 6), the modal spectrum at
     0.06 ms (Fig. 5) and DEM shaking at 0.08 and 0.8 ms (Fig. 2). ``quick``
-    shrinks every grid (a smoke run; not the paper). Paths are those of
+    shrinks every grid and traces every 12th N = 14 mode (a smoke run; not the
+    paper). Paths are those of
     ``data_dir``; the undamped frequencies of all N = 14 modes are computed here.
     """
     data_dir = Path(data_dir)
     n14, n400 = str(data_dir / "packing_N14.h5"), str(data_dir / "packing_N400.h5")
     system = {"friction": "stick", "damping_model": "contact", "rattlers": "remove"}
-    n_xi, n_omega, n_dem = (8, 40, 2) if quick else (60, 300, 6)
+    n_xi, n_omega, n_dem = (8, 20, 2) if quick else (60, 300, 6)
     trace_xi = xi_grid(1e-8, 2e-3, n_xi)
     from .io.formats import read_packing
 
     model14 = build_model(read_packing(n14), {"packing": n14, **system})
     start14 = undamped_frequencies(model14)
-    spread = [float(w) for w in np.geomspace(1e3, 3e5, 4 if quick else 16)]
+    if quick:
+        start14 = start14[::12]
+    # the traced N = 400 modes: the undamped modes nearest the paper's three and a spread
+    targets = PAPER_TRACED + [float(w) for w in np.geomspace(1e3, 3e5, 2 if quick else 16)]
+    start400 = nearest_undamped(build_model(read_packing(n400), {"packing": n400, **system}),
+                                targets)
     omega = [float(w) for w in np.geomspace(2e2, 3e4, n_omega)]
     dem_omega = [float(w) for w in np.geomspace(1e3, 2e4, n_dem)]
     tasks = [
@@ -508,8 +514,8 @@ def paper_job(data_dir, quick: bool = False) -> dict:
          "block": 1},
         {"kind": "modes", "system": "N400", "xi": PAPER_XI["fig4"],
          "solve": {"method": "dense"}},
-        {"kind": "trajectories", "system": "N400", "xi": trace_xi,
-         "start": PAPER_TRACED + spread, "block": 1},
+        {"kind": "trajectories", "system": "N400", "xi": trace_xi, "start": start400,
+         "block": 1},
         {"kind": "effective_mass", "system": "N400", "spectrum": "modal-0.06ms",
          "xi": PAPER_XI["fig5"], "omega": omega, "method": "modal", "block": n_omega},
     ]
@@ -522,6 +528,26 @@ def paper_job(data_dir, quick: bool = False) -> dict:
                       "xi": xi, "omega": dem_omega, "block": 1})
     return {"systems": {"N14": {"packing": n14, **system}, "N400": {"packing": n400, **system}},
             "tasks": tasks}
+
+
+def nearest_undamped(model, targets) -> list:
+    """For each target (rad/s) the nearest undamped frequency of ``model`` not taken before.
+
+    Sparse shift-and-invert solves (:func:`granslepc.modes.undamped_modes`);
+    the result lists distinct modes, so each can be traced on its own.
+    Collective on the model's communicator.
+    """
+    from .modes import undamped_modes
+
+    taken = []
+    for t in targets:
+        nev = min(len(taken) + 1, model.n_dof)
+        w, _ = undamped_modes(model, nev=nev, target=float(t))
+        w = sorted((float(v) for v in w if v > 0), key=lambda v: abs(v - t))
+        pick = next((v for v in w if not any(abs(v - u) <= 1e-9 * v for u in taken)), None)
+        if pick is not None:
+            taken.append(pick)
+    return taken
 
 
 def undamped_frequencies(model) -> list:

@@ -172,19 +172,17 @@ def test_trace_effmass_shake(command, kind, capsys, tmp_path):
     assert not (tmp_path / "d.h5").exists()
 
 
-def test_paper(capsys, tmp_path):
-    status, out, err = call(capsys, "paper", "--out-dir", str(tmp_path / "paper"), "--quick")
-    if jobs.missing({"tasks": [{"kind": k} for k in jobs.TASK_KINDS]}):
-        assert status == 2
-        one_line_error(err, "does not have yet", "trace_modes")
-        assert list(tmp_path.iterdir()) == []
-    else:
-        assert status == 0, err
-        assert (tmp_path / "paper" / "paper.h5").exists()
-        assert len(list((tmp_path / "paper" / "figures").glob("*.png"))) == 7
+def test_paper_bad_input(capsys, tmp_path):
+    # its success path (serially, and the driver under mpiexec -n 2, with equal catalogs)
+    # is tests/test_drivers.py::test_paper_command_and_driver_agree
     status, _, err = call(capsys, "paper", "--out-dir", str(tmp_path / "a" / "b"))
     assert status == 2
     one_line_error(err, "does not exist")
+    status, _, err = call(capsys, "paper", "--data-dir", str(tmp_path), "--out-dir",
+                          str(tmp_path / "p"))
+    assert status == 2
+    one_line_error(err, "has no packing_N14.h5")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_info_packing_catalog_and_bad_files(capsys, tmp_path, modes_catalog):
@@ -320,11 +318,3 @@ def test_readme_main_command_is_the_paper_job():
     assert "make main" in readme and "make test" in readme
     target = (ROOT / "Makefile").read_text().split("\nmain:")[1].split("\n\n")[0]
     assert "granslepc paper" in target
-
-
-@pytest.mark.skipif(not jobs.missing({"tasks": [{"kind": k} for k in jobs.TASK_KINDS]}),
-                    reason="the full main job runs for minutes: it is checked by test_paper "
-                           "(--quick) and by running make main")
-def test_readme_main_command_refuses_at_once_while_its_computations_are_missing():
-    res = subprocess.run(["make", "-s", "main"], cwd=ROOT, capture_output=True, text=True)
-    assert res.returncode != 0 and "does not have yet" in res.stderr

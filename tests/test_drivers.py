@@ -11,6 +11,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from granslepc import data, jobs
@@ -61,20 +62,97 @@ def test_driver_serial_and_two_ranks(driver, tmp_path):
     assert a.provenance["ranks"] == 1 and b.provenance["ranks"] == 2
     assert a.is_complete and b.is_complete
     # the same results on one and two ranks, to the solvers' rounding
-    assert a.differences(b, rtol=1e-10) == []
+    assert_same_results(a, b, rtol=1e-10)
 
 
-def test_paper_driver_refuses_at_once_or_names_its_output(tmp_path):
-    res = launch([str(DRIVERS / "paper.py"), "--out-dir", str(tmp_path / "p"), "--quick"],
-                 ranks=2)
-    if jobs.missing({"tasks": [{"kind": k} for k in jobs.TASK_KINDS]}):
-        assert res.returncode != 0
-        lines = [ln for ln in res.stderr.splitlines() if ln.startswith("error")]
-        assert len(lines) == 1 and "trace_modes" in lines[0], res.stderr
-        assert not (tmp_path / "p").exists()
+def _close(x, y, rtol, where):
+    """Plan parameters equal up to rounding (numbers relative, the rest exactly)."""
+    if isinstance(x, dict):
+        assert x.keys() == y.keys(), where
+        for k in x:
+            _close(x[k], y[k], rtol, f"{where}/{k}")
+    elif isinstance(x, list) and x and isinstance(x[0], float):
+        np.testing.assert_allclose(x, y, rtol=rtol, err_msg=where)
     else:
-        assert res.returncode == 0, res.stderr
-        assert len(list((tmp_path / "p" / "figures").glob("*.png"))) == 7
+        assert x == y, where
+
+
+def _axis_sorted(w):
+    """Eigenvalues in an order that rounding cannot change: Re below 1e-8 |w| counts as 0
+    (the overdamped modes on the imaginary axis, which ModeSet sorts by Re first)."""
+    w = np.where(np.abs(w.real) <= 1e-8 * np.abs(w), 1j * w.imag, w)
+    return np.sort_complex(w)
+
+
+def assert_same_results(a, b, rtol):
+    """Two runs of one job agree to ``rtol`` of each array's largest entry.
+
+    Backward errors (eps-sized residual norms summed over the ranks' rows) are held to
+    the accepted bound, and condition numbers are not compared: near an exceptional
+    point and in the clusters of overdamped modes they are themselves ill-conditioned.
+    """
+    assert list(a.plan) == list(b.plan)
+    _close(a.plan, b.plan, rtol, "plan")
+    for s in a.systems:
+        assert a.packing(s) == b.packing(s)
+    for u in a.completed:
+        x, y = a.arrays(u), b.arrays(u)
+        assert x.keys() == y.keys(), u
+        scale = max(np.abs(x.get("mass", np.zeros(1))).max(), 1e-300)
+        for k in x:
+            if k in ("backward_error", "partner_backward_error"):
+                for d in (x, y):
+                    eta = d[k][np.isfinite(d[k])]
+                    assert eta.max() <= max(d["tol"] / 100, 64 * np.finfo(float).eps), (u, k)
+            elif k == "condition" or k == "provenance":
+                continue
+            elif k == "omega" and "modes" in u:
+                np.testing.assert_allclose(_axis_sorted(x[k]), _axis_sorted(y[k]), rtol=0,
+                                           atol=rtol * np.abs(x[k]).max(), err_msg=u)
+            elif k == "constant":
+                assert abs(x[k] - y[k]) <= rtol * scale, u
+            elif isinstance(x[k], np.ndarray) and x[k].dtype.kind in "fc":
+                finite = np.isfinite(x[k])
+                assert np.array_equal(finite, np.isfinite(y[k])), (u, k)
+                np.testing.assert_allclose(x[k][finite], y[k][finite], rtol=0,
+                                           atol=rtol * np.abs(x[k][finite]).max(initial=0),
+                                           err_msg=f"{u}/{k}")
+            else:
+                assert np.array_equal(x[k], y[k]) if isinstance(x[k], np.ndarray) \
+                    else x[k] == y[k], (u, k)
+
+
+@pytest.mark.slow
+def test_paper_command_and_driver_agree(tmp_path):
+    """The paper's job, serially by the command line and by the driver on two ranks.
+
+    A tiny run: --quick grids, and the N = 14 packing standing in for both shipped
+    ones (a data directory holding it under both names), so that every kind of unit
+    (mode sets, trajectories, direct, modal and DEM spectra) and every figure is made.
+    """
+    data = tmp_path / "data"
+    data.mkdir()
+    for name in ("packing_N14.h5", "packing_N400.h5"):
+        (data / name).write_bytes(Path(N14).read_bytes())
+    serial = subprocess.run([str(Path(sys.executable).parent / "granslepc"), "paper",
+                             "--data-dir", str(data), "--out-dir", str(tmp_path / "one"),
+                             "--quick", "-q"], capture_output=True, text=True, env=ENV,
+                            timeout=TIMEOUT)
+    assert serial.returncode == 0, serial.stderr
+    res = launch([str(DRIVERS / "paper.py"), "--data-dir", str(data), "--out-dir",
+                  str(tmp_path / "two"), "--quick"], ranks=2)
+    assert res.returncode == 0, res.stderr
+    a = Catalog.open(tmp_path / "one" / "paper.h5")
+    b = Catalog.open(tmp_path / "two" / "paper.h5")
+    assert a.is_complete and b.is_complete and b.provenance["ranks"] == 2
+    kinds = {u.split("/")[2] for u in a.completed}
+    assert kinds == {"modes", "trajectories", "effective_mass"}
+    methods = {a.spectrum_arrays(s, n)["method"] for s in a.systems for n in a.spectra(s)}
+    assert methods == {"direct", "modal", "dem"}
+    assert_same_results(a, b, rtol=1e-10)
+    for out in ("one", "two"):
+        assert len(list((tmp_path / out / "figures").glob("*.png"))) == 7
+        assert len(list((tmp_path / out / "figures").glob("*.pdf"))) == 7
 
 
 HELPER = textwrap.dedent("""
