@@ -487,7 +487,7 @@ def paper_job(data_dir, quick: bool = False) -> dict:
     three modes nearest the paper's traced frequencies plus a spread of others
     (Figs. 4, 7), frequency-domain spectra (Figs. 2, 6), the modal spectrum at
     0.06 ms (Fig. 5) and DEM shaking at 0.08 and 0.8 ms (Fig. 2). ``quick``
-    shrinks every grid and traces every 12th N = 14 mode (a smoke run; not the
+    shrinks every grid and traces every 28th N = 14 mode (a smoke run; not the
     paper). Paths are those of
     ``data_dir``; the undamped frequencies of all N = 14 modes are computed here.
     """
@@ -501,13 +501,14 @@ def paper_job(data_dir, quick: bool = False) -> dict:
     model14 = build_model(read_packing(n14), {"packing": n14, **system})
     start14 = undamped_frequencies(model14)
     if quick:
-        start14 = start14[::12]
+        start14 = start14[::28]
     # the traced N = 400 modes: the undamped modes nearest the paper's three and a spread
-    targets = PAPER_TRACED + [float(w) for w in np.geomspace(1e3, 3e5, 2 if quick else 16)]
+    targets = PAPER_TRACED + ([] if quick else [float(w) for w in np.geomspace(1e3, 3e5, 16)])
     start400 = nearest_undamped(build_model(read_packing(n400), {"packing": n400, **system}),
                                 targets)
     omega = [float(w) for w in np.geomspace(2e2, 3e4, n_omega)]
-    dem_omega = [float(w) for w in np.geomspace(1e3, 2e4, n_dem)]
+    # (a DEM run lasts a few periods: the quick run shakes only at the higher frequencies)
+    dem_omega = [float(w) for w in np.geomspace(1e4 if quick else 1e3, 2e4, n_dem)]
     tasks = [
         {"kind": "modes", "system": "N14", "xi": PAPER_XI["fig4"], "solve": {"method": "dense"}},
         {"kind": "trajectories", "system": "N14", "xi": trace_xi, "start": start14,
