@@ -323,8 +323,7 @@ API = [
         InputError, r"window_count must be"),
     Bad("solve_modes: misspelt solver parameter", lambda files, out, problem:
         solve_modes(problem, nev=2, target=3e4, method="pep",
-                    solver_parameters={"pep_tipe": "toar"}), InputError, r"pep_tipe",
-        defect=f"{MODES}: an unknown solver parameter is silently ignored"),
+                    solver_parameters={"pep_tipe": "toar"}), InputError, r"pep_tipe"),
     Bad("export: format 'csv'", lambda files, out, model: model.export(out / "m", format="csv"),
         InputError, r"unknown export format 'csv'"),
     # -- wrong or damaged files

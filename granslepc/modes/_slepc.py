@@ -9,8 +9,9 @@ petsc`` selects it anyway.
 from __future__ import annotations
 
 from .._petsc import PETSc, SLEPc
+from ..errors import InputError
 
-__all__ = ["DEFAULT_LU", "direct_st", "targeted_eps"]
+__all__ = ["DEFAULT_LU", "direct_st", "targeted_eps", "setup_error"]
 
 DEFAULT_LU = "mumps"
 
@@ -39,3 +40,24 @@ def targeted_eps(eps, *, nev, ncv_max, tol, target):
     eps.setTarget(target)
     eps.setWhichEigenpairs(SLEPc.EPS.Which.TARGET_MAGNITUDE)
     direct_st(eps.getST())
+
+
+#: PETSc error codes of a failed factorization: zero pivot in LU (71) or Cholesky
+#: (81), and an error of the external package (76, MUMPS reports there).
+_FACTOR_ERRORS = (71, 76, 81)
+
+
+def setup_error(exc, singular: str, prefix: str):
+    """The InputError for a failed ``setUp`` of a shift-and-invert solver.
+
+    A failed factorization (``exc.ierr`` a factorization code) means the shift
+    is (numerically) an eigenvalue: ``singular`` says so in the caller's terms.
+    Anything else is a wrong setting (e.g. inconsistent dimensions from the
+    solver parameters), reported as such with PETSc's message.
+    """
+    ierr = getattr(exc, "ierr", None)
+    if ierr in _FACTOR_ERRORS:
+        return InputError(f"{singular} (PETSc error {ierr})")
+    text = " ".join(str(exc).split())
+    return InputError(f"the solver set-up failed ({text}); check the solver parameters "
+                      f"(options -{prefix}...)")

@@ -41,7 +41,7 @@ import numpy as np
 from .._petsc import PETSc, SLEPc
 from ..errors import ConvergenceError, InputError
 from . import counting
-from ._slepc import DEFAULT_LU, direct_st
+from ._slepc import DEFAULT_LU, direct_st, setup_error
 from .finalize import accepted_error
 from .requests import NearTarget, Pairs
 from .strategy import ModeSolver
@@ -206,14 +206,15 @@ class PEPSolver(ModeSolver):
         lam_form = self._configure(target, nev, tol, max_it, initial_space)
         max_it = self.pep.getTolerances()[1]
         pep = self.pep
-        with self.options.inserted_options():
+        with self.options.inserted_options(check=True):
             try:
                 pep.setUp()
             except PETSc.Error as exc:
-                raise InputError(
-                    f"the shift-and-invert factorization of P({target:.6g}) failed ({exc}); "
+                raise setup_error(
+                    exc, f"the shift-and-invert factorization of P({target:.6g}) failed; "
                     "the target is (numerically) an eigenvalue, e.g. a zero mode of rattlers "
-                    "or floppy motions at omega = 0: choose a target away from it") from None
+                    "or floppy motions at omega = 0: choose a target away from it",
+                    self.options.prefix) from None
             self._check_shift(target)
             pep.solve()
             self.last_options = self.options.used_options()

@@ -97,7 +97,7 @@ class StateSpaceSolver(ModeSolver):
             eps.setProblemType(SLEPc.EPS.ProblemType.NHEP if E is None
                                else SLEPc.EPS.ProblemType.GNHEP)
             targeted_eps(eps, nev=nev, ncv_max=2 * n, tol=tol, target=-1j * request.target)
-            with manager.inserted_options():
+            with manager.inserted_options(check=True):
                 eps.setFromOptions()
                 eps.solve()
                 used = manager.used_options()

@@ -25,7 +25,7 @@ from .._petsc import PETSc, SLEPc
 from ..errors import ConvergenceError, InputError
 from ..problem import as_problem
 from ._checks import tolerance
-from ._slepc import targeted_eps
+from ._slepc import setup_error, targeted_eps
 from .options import OptionsManager
 from .refine import local_dense
 
@@ -91,15 +91,16 @@ def _solve_gep(problem, manager, nev, t, tol, nM, nK):
         # singular: keep it a hair away
         s = t * t if t > 0 else -1e-8 * (nK / nM if nK > 0 else 1.0)
         targeted_eps(eps, nev=nev, ncv_max=problem.n, tol=tol, target=s)
-        with manager.inserted_options():
+        with manager.inserted_options(check=True):
             eps.setFromOptions()
             try:
                 eps.setUp()
             except PETSc.Error as exc:
-                raise InputError(
-                    f"the factorization of K - omega^2 M at the target "
-                    f"{t * problem.frequency_unit:.6g} rad/s failed ({exc}): the target is "
-                    "(numerically) an undamped frequency; move it slightly") from None
+                raise setup_error(
+                    exc, f"the factorization of K - omega^2 M at the target "
+                    f"{t * problem.frequency_unit:.6g} rad/s failed: the target is "
+                    "(numerically) an undamped frequency; move it slightly",
+                    manager.prefix) from None
             eps.solve()
         nconv = eps.getConverged()
         if nconv < nev:

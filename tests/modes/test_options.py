@@ -60,3 +60,49 @@ def test_stoar_needs_an_imaginary_target_and_a_hyperbolic_problem(shipped):
     with pytest.raises(InputError, match="stoar needs a hyperbolic problem"):
         solve_modes(p, nev=4, target=-0.3j * p.frequency_unit, method="pep",
                     solver_parameters={"pep_type": "stoar"})
+
+
+def test_a_parameter_no_solver_reads_is_an_error(shipped):
+    """Guards against a misspelt option being silently ignored (the solve then runs with
+    the defaults the user meant to change)."""
+    p = shipped.problem(14, "stick", "contact", 1e-7)
+    target = shipped.undamped(14, "stick")[20] * 1.001 * p.frequency_unit
+    with pytest.raises(InputError, match=r"'pep_tipe'.*not read"):
+        solve_modes(p, nev=2, target=target, method="pep",
+                    solver_parameters={"pep_tipe": "toar", "pep_ncv": 30})
+    # an option of another PEP type is not read by TOAR either
+    with pytest.raises(InputError, match=r"'pep_linear_explicitmatrix'"):
+        solve_modes(p, nev=2, target=target, method="pep",
+                    solver_parameters={"pep_linear_explicitmatrix": True})
+    # options read at factorization time (MUMPS, through the ST's KSP) count as read
+    ms = solve_modes(p, nev=2, target=target, method="pep",
+                     solver_parameters={"st_mat_mumps_icntl_14": 40, "pep_ncv": 30})
+    assert len(ms) == 2
+    assert not PETSc.Options().hasName("gs_modes_pep_tipe")  # removed after the error
+
+
+def test_unread_parameters_of_the_state_space_and_undamped_solvers(shipped):
+    from granslepc.modes import solve_state_space, undamped_modes
+
+    p = shipped.problem(14, "stick", "contact", 1e-7)
+    target = shipped.undamped(14, "stick")[20] * 1.001 * p.frequency_unit
+    with pytest.raises(InputError, match=r"'eps_tipe'"):
+        solve_state_space(p, nev=2, target=target, solver_parameters={"eps_tipe": "arnoldi"})
+    with pytest.raises(InputError, match=r"'eps_nevv'"):
+        undamped_modes(p, nev=2, target=target, solver_parameters={"eps_nevv": 3})
+    w, _ = undamped_modes(p, nev=2, target=target, solver_parameters={"eps_max_it": 500})
+    assert len(w) == 2
+
+
+def test_a_wrong_setting_is_not_reported_as_a_singular_shift(shipped):
+    """Guards against blaming the target for a set-up error of the user's options (an ncv
+    that does not fit nev and mpd used to be reported as "the target is an undamped
+    frequency")."""
+    from granslepc.modes import undamped_modes
+
+    p = shipped.problem(14, "stick", "contact", 1e-7)
+    target = shipped.undamped(14, "stick")[20] * 1.001 * p.frequency_unit
+    with pytest.raises(InputError, match=r"set-up failed.*ncv.*check the solver parameters") \
+            as info:
+        undamped_modes(p, nev=2, target=target, solver_parameters={"eps_ncv": 24})
+    assert "undamped frequency" not in str(info.value)
