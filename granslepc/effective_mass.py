@@ -50,11 +50,15 @@ import sys
 import types
 from dataclasses import dataclass, field
 
+import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
 from ._mpi import check_agree, mpi_comm, on_every_rank, split
+from ._numba import ensure_cache
 from .errors import AccuracyError, InputError
+
+ensure_cache(__file__)  # a writable numba cache for the cache=True kernel below
 
 __all__ = ["EffectiveMass", "effective_mass", "METHODS"]
 
@@ -384,24 +388,11 @@ class _FrequencySolver:
         self.comm = comm
         n = K.shape[1]
         nloc = K.shape[0]
-        pattern = (abs(K) + abs(B) + abs(M)).tocsr()
-        pattern.sort_indices()
         lo = comm.tompi4py().exscan(nloc) if comm.getSize() > 1 else 0
-        lo = int(lo or 0)
-        rows = np.repeat(np.arange(lo, lo + nloc, dtype=np.int64), np.diff(pattern.indptr))
-        key = rows * n + pattern.indices
-
-        def aligned(A):
-            A = A.tocoo()
-            k = (A.row.astype(np.int64) + lo) * n + A.col
-            out = np.zeros(pattern.nnz)
-            np.add.at(out, np.searchsorted(key, k), A.data)
-            return out
-
-        self._k, self._b, self._m = aligned(K), aligned(B), aligned(M)
-        self._ip = pattern.indptr.astype(PETSc.IntType)
-        self._ii = pattern.indices.astype(PETSc.IntType)
-        self._data = np.zeros(pattern.nnz, dtype=PETSc.ScalarType)
+        indptr, indices, (self._k, self._b, self._m) = _on_union((K, B, M), int(lo or 0))
+        self._ip = indptr.astype(PETSc.IntType)
+        self._ii = indices.astype(PETSc.IntType)
+        self._data = np.zeros(indices.size, dtype=PETSc.ScalarType)
         H = PETSc.Mat().createAIJ(((nloc, n), (nloc, n)), csr=(self._ip, self._ii, self._data),
                                   comm=comm)
         H.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
@@ -476,6 +467,31 @@ def _inf_norm(A) -> float:
     return float(np.asarray(abs(A).sum(axis=1)).max(initial=0.0))
 
 
+def _on_union(mats, row_offset=0):
+    """Sparse matrices (same rows) on the union of their patterns: (indptr, indices, values).
+
+    ``values`` holds one array per matrix, aligned with ``indices`` (zeros where
+    a matrix has no entry); ``row_offset`` is the global index of the first row
+    (the keys are global, so the columns may be global).
+    """
+    n = mats[0].shape[1]
+    pattern = sum(abs(A) for A in mats).tocsr()
+    pattern.sort_indices()
+    nloc = pattern.shape[0]
+    rows = np.repeat(np.arange(row_offset, row_offset + nloc, dtype=np.int64),
+                     np.diff(pattern.indptr))
+    key = rows * n + pattern.indices
+    values = []
+    for A in mats:
+        A = A.tocoo()
+        nz = A.data != 0  # explicit zeros need not be in the pattern
+        k = (A.row[nz].astype(np.int64) + row_offset) * n + A.col[nz]
+        out = np.zeros(pattern.nnz)
+        np.add.at(out, np.searchsorted(key, k), A.data[nz])
+        values.append(out)
+    return pattern.indptr, pattern.indices, values
+
+
 def _max():
     from mpi4py import MPI
     return MPI.MAX
@@ -547,14 +563,89 @@ def _sweep(model, w, groups, prefix, parameters, progress):
 
 # -- modal expansion --------------------------------------------------------------
 
-def _dense_columns(A, X):
-    """A X for a real sparse A and a complex dense X (diagonal A: a scaling)."""
+def _diagonal(A):
+    """The diagonal of a sparse A if A is diagonal (a mass matrix), else None."""
     if A.nnz == A.shape[0] and (A.indices == np.repeat(np.arange(A.shape[0]),
                                                         np.diff(A.indptr))).all():
-        return A.diagonal()[:, None] * X
-    Ar = A.tocsr()
-    return np.asarray(Ar @ np.ascontiguousarray(X.real)) \
-        + 1j * np.asarray(Ar @ np.ascontiguousarray(X.imag))
+        return A.diagonal()
+    return None
+
+
+@nb.njit(cache=True)
+def _two_products(indptr, indices, a, b, X, YA, YB):  # pragma: no cover (compiled)
+    """``YA = A X`` and ``YB = B X`` for two CSR matrices on one pattern, X (n, m) real.
+
+    One pass over the pattern: each row of X is read once for both products.
+    """
+    m = X.shape[1]
+    for i in range(indptr.shape[0] - 1):
+        for c in range(m):
+            YA[i, c] = 0.0
+            YB[i, c] = 0.0
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            av = a[p]
+            bv = b[p]
+            for c in range(m):
+                x = X[j, c]
+                YA[i, c] += av * x
+                YB[i, c] += bv * x
+
+
+#: Columns (eigenvectors) per block in the modal products: the temporaries of a
+#: block stay in cache instead of spanning n x 2n complex arrays.
+COLUMN_BLOCK = 64
+
+
+def _pair_terms(K, B, M, norms, X, w, b_is_xi_k, kw, bw, mw):
+    """Per eigenpair (columns of X): backward error and the modal-sum coefficients.
+
+    For each pair (w_j, x_j), with P(w) = w^2 M + i w B - K:
+    eta_j = ||P(w_j) x_j||_2 / ((|w_j|^2 ||M|| + |w_j| ||B|| + ||K||) ||x_j||_2)
+    (infinity norms of the matrices, an upper bound of their 2-norms),
+    d_j = x_j^T P'(w_j) x_j, a_j = m^T x_j, b_j = x_j^T f_w(w_j), q_j = bw^T x_j, and
+    scale_j = 2 |w_j| |x_j|^T M |x_j| + |x_j|^T |B x_j| (the size of the terms of d_j),
+    and ||x_j||_2.
+    ``b_is_xi_k``: the damping time xi if B = xi K exactly (proportional), else None.
+    The products are done a block of COLUMN_BLOCK columns at a time.
+    """
+    mdiag = _diagonal(M)
+    M = M.tocsr()
+    indptr, indices, (kv, bv) = _on_union((K, B))
+    indptr, indices = indptr.astype(np.int64), indices.astype(np.int64)
+    n, k = X.shape
+    out = [np.empty(k), np.empty(k, complex), np.empty(k, complex), np.empty(k, complex),
+           np.empty(k, complex), np.empty(k), np.empty(k)]
+    KX = np.empty((K.shape[0], 2 * COLUMN_BLOCK))
+    BX = np.empty((K.shape[0], 2 * COLUMN_BLOCK))
+    for s in range(0, k, COLUMN_BLOCK):
+        e = min(k, s + COLUMN_BLOCK)
+        Xb, wb = np.ascontiguousarray(X[:, s:e]), w[s:e]
+        # complex columns read as real (n, 2 (e - s)) arrays: real and imaginary parts
+        # interleaved, so that one real product does both
+        cols = 2 * (e - s)
+        _two_products(indptr, indices, kv, bv, Xb.view(np.float64), KX[:, :cols], BX[:, :cols])
+        KXb = KX[:, :cols].view(complex)
+        BXb = b_is_xi_k * KXb if b_is_xi_k is not None else BX[:, :cols].view(complex)
+        MX = mdiag[:, None] * Xb if mdiag is not None else np.asarray(M @ Xb)
+        xm = np.einsum("ij,ij->j", Xb, MX)
+        xb = np.einsum("ij,ij->j", Xb, BXb)
+        R = MX * (wb * wb)
+        R += BXb * (1j * wb)
+        R -= KXb
+        xnorm = out[6][s:e] = np.linalg.norm(Xb, axis=0)
+        out[0][s:e] = np.linalg.norm(R, axis=0) / (
+            (np.abs(wb) ** 2 * norms[2] + np.abs(wb) * norms[1] + norms[0])
+            * np.where(xnorm > 0, xnorm, 1.0))
+        out[1][s:e] = 2.0 * wb * xm + 1j * xb
+        ax = np.abs(Xb)
+        out[5][s:e] = 2.0 * np.abs(wb) * np.einsum("ij,ij->j", ax, np.abs(MX)) \
+            + np.einsum("ij,ij->j", ax, np.abs(BXb))
+    out[2][:] = mw @ X
+    kx, q = kw @ X, bw @ X
+    out[3][:] = -(kx - 1j * w * q)
+    out[4][:] = q
+    return tuple(out)
 
 
 def _residues(model, modes, mpi):
@@ -583,27 +674,15 @@ def _residues(model, modes, mpi):
     (K, B, M), (kw, bw, mw) = _model_parts(model)
     K, B, M = (_gather_rows(mpi, A) for A in (K, B, M))
     kw, bw, mw = (np.concatenate(mpi.allgather(v)) for v in (kw, bw, mw))
-    cols = np.array_split(np.arange(w.size), mpi.size)[mpi.rank]
-    Xc, wc = X[:, cols], w[cols]
-    KX = _dense_columns(K, Xc)
-    if getattr(model.damping, "model", None) == "proportional":
-        BX = model.xi_reduced * KX  # B = xi K exactly (the model scales K)
-    else:
-        BX = _dense_columns(B, Xc)
-    MX = _dense_columns(M, Xc)
     norms = [_inf_norm(A) for A in (K, B, M)]
-    R = (wc**2)[None, :] * MX + (1j * wc)[None, :] * BX - KX
-    xnorm = np.linalg.norm(Xc, axis=0)
-    eta = np.linalg.norm(R, axis=0) / ((np.abs(wc)**2 * norms[2] + np.abs(wc) * norms[1]
-                                        + norms[0]) * np.where(xnorm > 0, xnorm, 1.0))
-    d = 2.0 * wc * np.einsum("ij,ij->j", Xc, MX) + 1j * np.einsum("ij,ij->j", Xc, BX)
-    a = mw @ Xc
-    b = -(kw @ Xc - 1j * wc * (bw @ Xc))
-    q = bw @ Xc
-    scale = 2.0 * np.abs(wc) * np.einsum("ij,ij->j", np.abs(Xc), np.abs(MX)) \
-        + np.einsum("ij,ij->j", np.abs(Xc), np.abs(BX))
-    parts = mpi.allgather((eta, d, a, b, q, scale))
-    eta, d, a, b, q, scale = (np.concatenate([p[k] for p in parts]) for k in range(6))
+    share = np.array_split(np.arange(w.size), mpi.size)[mpi.rank]
+    cols = slice(int(share[0]), int(share[-1]) + 1) if share.size else slice(0, 0)
+    proportional = getattr(model.damping, "model", None) == "proportional"
+    # B = xi K exactly for proportional damping (the model scales K)
+    terms = _pair_terms(K, B, M, norms, X[:, cols], w[cols],
+                        model.xi_reduced if proportional else None, kw, bw, mw)
+    parts = mpi.allgather(terms)
+    eta, d, a, b, q, scale, xn = (np.concatenate([p[k] for p in parts]) for k in range(7))
     bad = ~(eta <= FOREIGN_ETA)
     if bad.any():
         worst = int(np.argmax(np.where(np.isfinite(eta), eta, np.inf)))
@@ -618,7 +697,6 @@ def _residues(model, modes, mpi):
     # (ZERO_TOL of the mode solvers); x^T f_w = x^T (K - i w B) 1_z = 0, so they do not
     # couple to the cup and are left out. One that couples cannot be expanded.
     zero = np.abs(w) <= ZERO_TOL * math.sqrt(norms[0] / max(norms[2], np.finfo(float).tiny))
-    xn = np.sqrt(np.concatenate(mpi.allgather(np.linalg.norm(Xc, axis=0) ** 2)))
     coupling = (np.abs(kw @ X) + np.abs(bw @ X)) / (xn * (np.abs(kw).sum() + np.abs(bw).sum()))
     if (zero & ~(coupling <= ZERO_COUPLING)).any():
         k = int(np.flatnonzero(zero & ~(coupling <= ZERO_COUPLING))[0])
@@ -637,7 +715,7 @@ def _residues(model, modes, mpi):
     # for two of the 2n eigenvalues, however many copies of its vector were returned
     zero_dim = int(np.linalg.matrix_rank(X[:, drop])) if drop.any() else 0
     w, a, b, d, q = w[keep], a[keep], b[keep], d[keep], q[keep]
-    r, c = _multiple_eigenvalues(w, X[:, keep], a, b, q, d, M, B, mw, kw, bw)
+    r, c = _multiple_eigenvalues(w, X, np.flatnonzero(keep), a, b, q, d, M, B, mw, kw, bw)
     poles = w
     if modes.is_half:
         # mirror images -conj(w), vector conj(x): residue -conj(r), constant term conj(c)
@@ -652,7 +730,7 @@ def _residues(model, modes, mpi):
 CLUSTER_TOL = 1e-10
 
 
-def _multiple_eigenvalues(w, X, a, b, q, d, M, B, mw, kw, bw):
+def _multiple_eigenvalues(w, X, columns, a, b, q, d, M, B, mw, kw, bw):
     """Residues r and constant terms c of every pole, multiple eigenvalues included.
 
     Eigenvectors of distinct eigenvalues are orthogonal in the mixed form
@@ -680,7 +758,7 @@ def _multiple_eigenvalues(w, X, a, b, q, d, M, B, mw, kw, bw):
             if cl.size < 2:
                 continue
             wc = w[cl].mean()
-            V = X[:, cl]
+            V = X[:, columns[cl]]
             G = V.T @ (2.0 * wc * (M @ V) + 1j * (B @ V))
             av = mw @ V
             fv = -(kw @ V - 1j * wc * (bw @ V))
