@@ -12,14 +12,21 @@ and the effective mass is ``M~(omega) = F/a - M_c = sum_i m_i u_{i,z} / W``
 
 Two ways to compute it, which must agree to solver precision:
 
-- ``method="direct"``: one sparse complex LU of H(omega) per frequency (PETSc
-  KSP ``preonly`` + PC ``lu`` with MUMPS, options prefix ``gs_meff_``); the
-  matrix object and its nonzero pattern are kept, so only the numeric
-  factorization is redone (SAME_NONZERO_PATTERN). The frequencies are split
-  across groups of MPI ranks (:func:`granslepc._mpi.split`), each group
-  solving its block on its own copy of H, or solved one after the other as one
-  distributed problem (``groups=1``); the results are gathered in frequency
-  order on every rank.
+- ``method="direct"``: the linear system H(omega) u = f_w(omega) at every
+  frequency, solved to the residual of a sparse LU solve (PETSc KSP, options
+  prefix ``gs_meff_``): the frequencies are taken in increasing order, each
+  solve is GMRES preconditioned by a MUMPS factorization of H at an earlier
+  frequency (complex-symmetric LDL^T; renewed when the solves slow down, and
+  whenever one does not converge) and started from the best combination of
+  the last few solutions, so that a factorization serves many frequencies and
+  a solve takes one to three triangular solves (see :class:`_FrequencySolver`;
+  ``-gs_meff_ksp_type preonly`` gives one factorization per frequency). The
+  matrix and its nonzero pattern are kept, so the symbolic analysis is done
+  once. The frequencies are split across groups of MPI ranks
+  (:func:`granslepc._mpi.split`) in contiguous ranges, each group solving its
+  range on its own copy of H, or solved one after the other as one distributed
+  problem (``groups=1``); the results are gathered in frequency order on every
+  rank.
 - ``method="modal"``: from the eigenpairs ``P(omega_n) x_n = 0`` of
   ``P(omega) = omega^2 M + i omega B - K = -H(omega)``. M, B, K are real
   symmetric, so with the complex-symmetric normalization
@@ -54,6 +61,7 @@ import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
+from ._blas import single_threaded
 from ._mpi import check_agree, mpi_comm, on_every_rank, split
 from ._numba import ensure_cache
 from .errors import AccuracyError, InputError
@@ -82,6 +90,22 @@ ZERO_COUPLING = 1e-6
 
 #: Backward error above which a pair is taken not to belong to the model.
 FOREIGN_ETA = 1e-6
+
+#: A direct solve stops at ||H u - f||_2 <= RESIDUAL_TOL ||f||_2: what a fresh LU solve
+#: gives (LU with pivoting: a backward error of a few eps).
+RESIDUAL_TOL = 1e-15
+
+#: A solve that needed more Krylov iterations than this renews the factorization for
+#: the next frequency (on the shipped N = 400 packing an iteration costs 1/12 (slip) to
+#: 1/25 (stick) of a factorization; 2 was the fastest of 2, 3, 5, 8 on both).
+REUSE_ITERATIONS = 2
+
+#: Krylov iterations allowed with an earlier factorization, and with a fresh one.
+MAX_ITERATIONS = 12
+FRESH_ITERATIONS = 4
+
+#: Recent solutions whose best combination starts the next solve.
+GUESS_DEPTH = 4
 
 #: Largest backward error accepted from a direct solve (LU with partial pivoting
 #: gives ~ n eps; MUMPS's static pivoting can lose a few digits more).
@@ -374,53 +398,124 @@ def _inserted(prefix, parameters):
 
 
 class _FrequencySolver:
-    """H(w) = K - w^2 M - i w B on a communicator, refactorized per frequency.
+    """H(w) = K - w^2 M - i w B on a communicator, solved frequency after frequency.
 
     Built from this rank's rows of K, B, M (scipy CSR with global columns) and
     the local entries of the wall vectors; one AIJ matrix holds the union of
-    their patterns, its values are overwritten per frequency, and the KSP
-    (preonly + LU, MUMPS by default) keeps the symbolic factorization.
-    Collective on comm.
+    their patterns and its values are overwritten per frequency. The solve
+    (PETSc KSP, options prefix as given) is GMRES, right-preconditioned by a
+    MUMPS factorization of H at an earlier frequency of the sweep: LDL^T by
+    default (H is complex symmetric, ``H^T = H``; MUMPS's symmetric mode
+    factors exactly that, PETSc refuses it only for a Hermitian matrix), LU
+    with another package. The symbolic analysis is done once; a new numeric
+    factorization is made when the last solve needed more than
+    ``REUSE_ITERATIONS`` Krylov iterations, and whenever a solve with the old
+    one does not converge within ``MAX_ITERATIONS``. Every solve starts from
+    the combination of the last ``GUESS_DEPTH`` solutions that minimizes the
+    residual (frequencies close together have nearly the same response), and
+    stops at ``||H u - f||_2 <= RESIDUAL_TOL ||f||_2``, the residual of a
+    fresh LU solve; a solve with a fresh factorization is accepted as the LU
+    solve would be (backward error <= DIRECT_ETA). ``-<prefix>ksp_type
+    preonly`` restores one factorization per frequency. Collective on comm.
     """
 
     def __init__(self, comm, K, B, M, kw, bw, mw, prefix, parameters):
         from ._petsc import PETSc
         self.comm = comm
+        self.mpi = comm.tompi4py()
         n = K.shape[1]
         nloc = K.shape[0]
-        lo = comm.tompi4py().exscan(nloc) if comm.getSize() > 1 else 0
+        lo = self.mpi.exscan(nloc) if comm.getSize() > 1 else 0
         indptr, indices, (self._k, self._b, self._m) = _on_union((K, B, M), int(lo or 0))
         self._ip = indptr.astype(PETSc.IntType)
         self._ii = indices.astype(PETSc.IntType)
         self._data = np.zeros(indices.size, dtype=PETSc.ScalarType)
-        H = PETSc.Mat().createAIJ(((nloc, n), (nloc, n)), csr=(self._ip, self._ii, self._data),
-                                  comm=comm)
-        H.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
-        H.assemble()
-        H.setOption(PETSc.Mat.Option.SYMMETRIC, True)  # complex symmetric, not Hermitian
-        self.H = H
+
+        def matrix():
+            A = PETSc.Mat().createAIJ(((nloc, n), (nloc, n)),
+                                      csr=(self._ip, self._ii, self._data), comm=comm)
+            A.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
+            A.assemble()
+            A.setOption(PETSc.Mat.Option.SYMMETRIC, True)  # complex symmetric, not Hermitian
+            return A
+
+        self.H = matrix()  # the operator at the current frequency
+        self.P = matrix()  # the matrix of the factorization in use
         self._kw, self._bw = kw, bw
-        self.f = H.createVecLeft()
-        self.u = H.createVecRight()
-        self.r = H.createVecLeft()
-        self.weights = H.createVecLeft()
+        self.f = self.H.createVecLeft()
+        self.u = self.H.createVecRight()
+        self.r = self.H.createVecLeft()
+        self._work = self.H.createVecRight()
+        self.weights = self.H.createVecLeft()
         self.weights.getArray()[:] = mw
-        self._norm_parts = [comm.tompi4py().allreduce(_inf_norm(X), op=_max())
-                            for X in (K, B, M)]
-        ksp = PETSc.KSP().create(comm)
-        ksp.setOptionsPrefix(prefix)
-        ksp.setType(PETSc.KSP.Type.PREONLY)
-        pc = ksp.getPC()
-        pc.setType(PETSc.PC.Type.LU)
-        pc.setFactorSolverType("mumps")
-        ksp.setOperators(H)
+        self._norm_parts = [self.mpi.allreduce(_inf_norm(X), op=_max()) for X in (K, B, M)]
+        opts = PETSc.Options()
         with _inserted(prefix, parameters):
+            given = {k: opts.getString(prefix + k) if opts.hasName(prefix + k) else None
+                     for k in ("pc_type", "pc_factor_mat_solver_type")}
+            ksp = PETSc.KSP().create(comm)
+            ksp.setOptionsPrefix(prefix)
+            ksp.setType(PETSc.KSP.Type.GMRES)
+            ksp.setPCSide(PETSc.PC.Side.RIGHT)  # the residual GMRES minimizes is H u - f
+            ksp.setTolerances(rtol=0.0, atol=0.0, max_it=MAX_ITERATIONS)
+            pc = ksp.getPC()
+            package = given["pc_factor_mat_solver_type"] or "mumps"
+            symmetric = given["pc_type"] is None and package == "mumps"
+            pc.setType(PETSc.PC.Type.CHOLESKY if symmetric else PETSc.PC.Type.LU)
+            pc.setFactorSolverType(package)
+            ksp.setOperators(self.H, self.P)
             ksp.setFromOptions()
         self.ksp = ksp
+        self.recycle = ksp.getType() != PETSc.KSP.Type.PREONLY
         self.options = {"ksp_type": ksp.getType(), "pc_type": pc.getType(),
                         "pc_factor_mat_solver_type": pc.getFactorSolverType()
                         if pc.getType() in ("lu", "cholesky") else None}
+        self._fresh = True  # no factorization yet
+        self._basis = []  # recent solutions (local rows)
+        self.factorizations = 0
+        self.iterations = 0
+        self.last_eta = np.nan
 
+    # ------------------------------------------------------------------ helpers
+    def _guess(self, f):
+        """Initial guess: the combination of recent solutions with least residual ||H V y - f||."""
+        if not self._basis:
+            return np.zeros_like(f)
+        W = np.empty((f.size, len(self._basis)), complex)
+        for j, v in enumerate(self._basis):
+            self._work.setArray(v)
+            self.H.mult(self._work, self.r)
+            W[:, j] = self.r.getArray()
+        V = np.column_stack(self._basis)
+        if self.mpi.size == 1:
+            y = np.linalg.lstsq(W, f, rcond=None)[0]
+        else:  # normal equations: an initial guess need not be more accurate than sqrt(eps)
+            G = self.mpi.allreduce(W.conj().T @ W)
+            g = self.mpi.allreduce(W.conj().T @ f)
+            lam, Q = np.linalg.eigh(G)
+            keep = lam > 1e-14 * lam[-1]
+            y = Q[:, keep] @ ((Q[:, keep].conj().T @ g) / lam[keep])
+        return V @ y
+
+    def _krylov(self, fnorm, fresh):
+        """GMRES from the initial guess in self.u; (converged, PETSc error or None)."""
+        from ._petsc import PETSc
+        if fresh:
+            self.P.setValuesCSR(self._ip, self._ii, self._data)
+            self.P.assemble()
+            self.factorizations += 1
+        if self.recycle:
+            self.ksp.setTolerances(atol=RESIDUAL_TOL * fnorm,
+                                   max_it=FRESH_ITERATIONS if fresh else MAX_ITERATIONS)
+        self.ksp.setOperators(self.H, self.P)
+        try:
+            self.ksp.solve(self.f, self.u)
+        except PETSc.Error as exc:
+            return False, exc
+        self.iterations += self.ksp.getIterationNumber()
+        return self.ksp.getConvergedReason() > 0, None
+
+    # -------------------------------------------------------------------- solve
     def solve(self, w: float) -> complex:
         """Sum_i m_i u_i,z of H(w) u = f_w(w), reduced units; w reduced. Collective."""
         from ._petsc import PETSc
@@ -428,18 +523,28 @@ class _FrequencySolver:
         self._data -= (1j * w) * self._b
         self.H.setValuesCSR(self._ip, self._ii, self._data)
         self.H.assemble()
-        f = self.f.getArray()
-        f[:] = -(self._kw - 1j * w * self._bw)
-        del f
-        self.ksp.setOperators(self.H)
-        try:
-            self.ksp.solve(self.f, self.u)
-        except PETSc.Error as exc:
+        f = -(self._kw - 1j * w * self._bw)
+        self.f.setArray(f)
+        fnorm = self.f.norm()
+        fresh = self._fresh or not self.recycle
+        if self.recycle:
+            self.ksp.setInitialGuessNonzero(True)
+            guess = self._guess(f)
+            self.u.setArray(guess)
+        converged, error = self._krylov(fnorm, fresh)
+        if not converged and not fresh:
+            # the old factorization does not carry this frequency: a fresh one
+            fresh = True
+            self.u.setArray(guess)
+            converged, error = self._krylov(fnorm, fresh)
+        if error is not None:
             raise InputError(f"H(omega) could not be factorized at omega = {w:.6g} (reduced "
-                             f"units): {exc}; it is singular at an undamped mode frequency "
+                             f"units): {error}; it is singular at an undamped mode frequency "
                              "(add damping or move omega)") from None
         reason = self.ksp.getConvergedReason()
-        if reason < 0:
+        if reason in (PETSc.KSP.ConvergedReason.DIVERGED_PCSETUP_FAILED,
+                      PETSc.KSP.ConvergedReason.DIVERGED_NANORINF) or \
+                (not self.recycle and reason < 0):
             raise InputError(f"the LU solve of H(omega) failed at omega = {w:.6g} (reduced "
                              f"units), KSP reason {reason}: H is singular there (an undamped "
                              "mode frequency, or a floppy packing)")
@@ -455,10 +560,14 @@ class _FrequencySolver:
                                 f"backward error {eta:.2e} > {DIRECT_ETA:g}: H is nearly "
                                 "singular there")
         self.last_eta = float(eta)
+        self._fresh = self.ksp.getIterationNumber() > REUSE_ITERATIONS
+        if self.recycle:
+            self._basis = (self._basis + [self.u.getArray().copy()])[-GUESS_DEPTH:]
         return complex(self.weights.tDot(self.u))
 
     def destroy(self):
-        for obj in (self.ksp, self.H, self.f, self.u, self.r, self.weights):
+        for obj in (self.ksp, self.H, self.P, self.f, self.u, self.r, self._work,
+                    self.weights):
             obj.destroy()
 
 
@@ -513,7 +622,9 @@ def _sweep(model, w, groups, prefix, parameters, progress):
     if isinstance(groups, bool) or int(groups) != groups or not 1 <= groups <= mpi.size:
         raise InputError(f"groups must be an integer in [1, {mpi.size}], got {groups!r}")
     groups = int(groups)
-    blocks = np.array_split(np.arange(w.size), groups)
+    # each group takes a contiguous range of frequencies, in increasing order: the
+    # solves reuse factorizations and solutions of the frequencies just before
+    blocks = np.array_split(np.argsort(w, kind="stable"), groups)
     if groups == 1:
         comm, color, sub = model.comm, 0, None
     else:
@@ -539,17 +650,22 @@ def _sweep(model, w, groups, prefix, parameters, progress):
                 progress(done, mine.size)
 
     try:
-        if groups == 1:
-            work()
-        else:
-            on_every_rank(sub, work)
+        # many small solves: BLAS threads do not pay (see granslepc._blas)
+        with single_threaded(model.n_dof <= SPLIT_MAX):
+            if groups == 1:
+                work()
+            else:
+                on_every_rank(sub, work)
     finally:
         options = dict(solver.options)
+        counts = np.array([solver.factorizations, solver.iterations]) \
+            if comm.getRank() == 0 else np.zeros(2, int)
         solver.destroy()
         if sub is not None:
             sub.Free()
     if groups == 1:
-        values = out
+        values = np.empty(w.size, complex)
+        values[mine] = out
     else:
         # every group's rank 0 holds its block; gather in frequency order
         lead = mpi.allgather((color, out if comm.getRank() == 0 else None))
@@ -558,7 +674,9 @@ def _sweep(model, w, groups, prefix, parameters, progress):
             if vals is not None:
                 values[blocks[c]] = vals
     eta = mpi.allreduce(worst[0], op=_max())
-    return values, {"groups": groups, "max_backward_error": eta, "options": options}
+    factorizations, iterations = (int(v) for v in mpi.allreduce(counts))
+    return values, {"groups": groups, "max_backward_error": eta, "options": options,
+                    "factorizations": factorizations, "krylov_iterations": iterations}
 
 
 # -- modal expansion --------------------------------------------------------------
@@ -791,8 +909,9 @@ def effective_mass(model, omega, *, method="direct", modes=None, comm=None, grou
         Angular frequencies in rad/s, finite and >= 0; omega = 0 is the static
         limit (the mobile mass).
     method : {"direct", "modal"}
-        "direct": a sparse LU of H(omega) per frequency. "modal": the expansion
-        over ``modes`` (no linear solve when the set is complete).
+        "direct": a sparse solve of H(omega) u = f_w per frequency, to the
+        residual of an LU solve. "modal": the expansion over ``modes`` (no
+        linear solve when the set is complete).
     modes : ModeSet, optional
         Modal only: eigenpairs of this model with vectors
         (:func:`granslepc.modes.solve_modes`), the Re omega >= 0 half or both
@@ -832,10 +951,12 @@ def effective_mass(model, omega, *, method="direct", modes=None, comm=None, grou
 
     Notes
     -----
-    Collective on the model's communicator. The direct cost is one numeric LU
-    factorization per frequency (the symbolic analysis is done once); the
-    modal cost is three sparse products with the eigenvectors plus
-    O(k x 2n) for the sum.
+    Collective on the model's communicator. The direct cost is one to three
+    triangular solves with a factorization of H per frequency, plus a numeric
+    factorization every few (closely spaced) to every (widely spaced)
+    frequencies; ``info`` counts both ("factorizations",
+    "krylov_iterations"). The modal cost is two sparse products with the
+    eigenvectors plus O(k x 2n) for the sum.
     """
     w = _check_omega(omega)
     if method not in ("direct", "modal"):

@@ -301,6 +301,25 @@ def test_progress_and_options(n14):
     np.testing.assert_allclose(em.mass, ref.mass, rtol=1e-11)
 
 
+def test_sweep_reuses_factorizations_and_matches_one_lu_per_frequency(n14):
+    """The sweep (GMRES on earlier factorizations, any frequency order) = one LU per frequency.
+
+    Both solves stop at a relative residual of ~1e-15 (the LU solve's own), and
+    kappa(H) <= 1e4 on this grid, hence 1e-11. The jump to 3e5 rad/s is beyond
+    what the factorization at 2e4 carries: that solve falls back to a fresh one.
+    """
+    m = LinearModel.from_packing(n14, friction="stick", damping=Damping("contact", 8e-5))
+    w = np.random.default_rng(3).permutation(np.concatenate([np.linspace(1e4, 2e4, 100),
+                                                             [3e5, 0.0]]))
+    fast = effective_mass(m, w)
+    lu = effective_mass(m, w, solver_parameters={"ksp_type": "preonly", "pc_type": "lu"})
+    assert np.abs(fast.mass - lu.mass).max() < 1e-11 * np.abs(lu.mass).max()
+    assert lu.info["factorizations"] == w.size
+    assert fast.info["factorizations"] < w.size // 10
+    assert fast.info["options"]["pc_type"] == "cholesky"
+    assert fast.info["max_backward_error"] < 1e-13
+
+
 def test_bad_input(n14):
     m = LinearModel.from_packing(n14, friction="slip", damping=Damping("contact", 8e-5))
     for omega in (-1.0, [1.0, np.nan], [np.inf], [], "x"):
