@@ -19,7 +19,11 @@ import ctypes
 import ctypes.util
 import functools
 
-__all__ = ["single_threaded"]
+__all__ = ["single_threaded", "SMALL"]
+
+#: Problems up to this many dofs run their loops of solves with one BLAS thread
+#: (fronts of a few hundred at most: threads cost more than they give).
+SMALL = 60000
 
 
 @functools.lru_cache(maxsize=1)

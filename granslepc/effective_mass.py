@@ -61,7 +61,7 @@ import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
-from ._blas import single_threaded
+from ._blas import SMALL, single_threaded
 from ._mpi import check_agree, mpi_comm, on_every_rank, split
 from ._numba import ensure_cache
 from .errors import AccuracyError, InputError
@@ -651,7 +651,7 @@ def _sweep(model, w, groups, prefix, parameters, progress):
 
     try:
         # many small solves: BLAS threads do not pay (see granslepc._blas)
-        with single_threaded(model.n_dof <= SPLIT_MAX):
+        with single_threaded(model.n_dof <= SMALL):
             if groups == 1:
                 work()
             else:

@@ -6,10 +6,14 @@ same on every rank):
 
 - :class:`SparseFamily`: M, C, K as distributed PETSc AIJ matrices; ``P`` is
   refilled in place on the union sparsity pattern and factorized by
-  MUMPS through a PETSc KSP (``preonly`` + ``lu``, options prefix
-  ``gs_trace_``, ``setFromOptions``, so ``-gs_trace_pc_factor_mat_solver_type``
-  and every ``-gs_trace_mat_mumps_*`` option apply). The symbolic analysis is
-  done once; each factorization after it is numeric only.
+  MUMPS through a PETSc KSP (``preonly`` + ``cholesky``: P is complex
+  symmetric, ``P^T = P``, and MUMPS's symmetric LDL^T factors exactly that,
+  with half the work of an LU; options prefix ``gs_trace_``,
+  ``setFromOptions``, so ``-gs_trace_pc_type lu``,
+  ``-gs_trace_pc_factor_mat_solver_type`` and every ``-gs_trace_mat_mumps_*``
+  option apply; another package than MUMPS gets an LU). The symbolic analysis
+  is done once; each factorization after it is numeric only. On one process
+  the products with M, C, K are one compiled pass over the union pattern.
 - :class:`DenseFamily`: numpy arrays and LAPACK, on one process, for small
   problems, where a PETSc call costs more than the factorization itself.
 
@@ -23,12 +27,16 @@ from __future__ import annotations
 
 import warnings
 
+import numba as nb
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
+from .._numba import ensure_cache
 from .._petsc import PETSc
 from ..problem import QuadraticEigenproblem
+
+ensure_cache(__file__)  # a writable numba cache for the cache=True kernel below
 
 __all__ = ["SparseFamily", "DenseFamily", "SolveFailure", "OPTIONS_PREFIX"]
 
@@ -46,16 +54,40 @@ class SolveFailure(Exception):
     """A factorization or solve failed (exactly singular matrix, or a PETSc error)."""
 
 
-def _direct_ksp(comm):
-    """KSP preonly + LU by MUMPS with the ``gs_trace_`` prefix, command line applied."""
+def _direct_ksp(comm, symmetric=False):
+    """KSP preonly + LU by MUMPS with the ``gs_trace_`` prefix, command line applied.
+
+    ``symmetric``: the matrix is complex symmetric (flagged so): an LDL^T
+    (PC cholesky) unless the command line names a PC type or another package.
+    """
+    opts = PETSc.Options()
+    given = any(opts.hasName(OPTIONS_PREFIX + k)
+                for k in ("pc_type", "pc_factor_mat_solver_type"))
     ksp = PETSc.KSP().create(comm)
     ksp.setOptionsPrefix(OPTIONS_PREFIX)
     ksp.setType(PETSc.KSP.Type.PREONLY)
     pc = ksp.getPC()
-    pc.setType(PETSc.PC.Type.LU)
+    pc.setType(PETSc.PC.Type.CHOLESKY if symmetric and not given else PETSc.PC.Type.LU)
     pc.setFactorSolverType(LU_PACKAGE)
     ksp.setFromOptions()
     return ksp
+
+
+@nb.njit(cache=True)
+def _three_products(indptr, indices, m, c, k, x, mx, cx, kx):  # pragma: no cover (compiled)
+    """``M x, C x, K x`` for three CSR matrices on one pattern, complex x: one pass."""
+    for i in range(indptr.shape[0] - 1):
+        sm = 0j
+        sc = 0j
+        sk = 0j
+        for p in range(indptr[i], indptr[i + 1]):
+            xj = x[indices[p]]
+            sm += m[p] * xj
+            sc += c[p] * xj
+            sk += k[p] * xj
+        mx[i] = sm
+        cx[i] = sc
+        kx[i] = sk
 
 
 class _Family:
@@ -124,7 +156,11 @@ class SparseFamily(_Family):
                                    "kept (PETSc dropped explicit zeros)")
             self._values.append(val.real.copy())
             Z.destroy()
+        A.setOption(PETSc.Mat.Option.SYMMETRIC, True)  # complex symmetric, not Hermitian
         self._A = A
+        self._serial = self.mpi.size == 1
+        self._ip64 = np.asarray(self._indptr, np.int64)
+        self._ii64 = np.asarray(self._indices, np.int64)
         self._ksp = None
         self._fold_ksp = None
         self._xv, self._yv = M.createVecs()
@@ -134,6 +170,11 @@ class SparseFamily(_Family):
     # -------------------------------------------------------------- products
     def apply(self, x):
         """``(M x, C x, K x)``, local rows."""
+        if self._serial:
+            x = np.ascontiguousarray(x, dtype=complex)
+            out = [np.empty(self.n, complex) for _ in range(3)]
+            _three_products(self._ip64, self._ii64, *self._values, x, *out)
+            return out
         self._xv.setArray(x)
         out = []
         for A, y in zip((self.M, self.C, self.K), self._outs, strict=True):
@@ -143,6 +184,8 @@ class SparseFamily(_Family):
 
     def apply_mc(self, x):
         """``(M x, C x)``, local rows."""
+        if self._serial:
+            return self.apply(x)[:2]
         self._xv.setArray(x)
         out = []
         for A, y in zip((self.M, self.C), self._outs, strict=False):
@@ -169,7 +212,7 @@ class SparseFamily(_Family):
         self._A.setValuesCSR(self._indptr, self._indices, vals)
         self._A.assemble()
         if self._ksp is None:
-            self._ksp = _direct_ksp(self.comm)
+            self._ksp = _direct_ksp(self.comm, symmetric=True)
         self._ksp.setOperators(self._A)
         try:
             self._ksp.setUp()

@@ -8,6 +8,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .. import _mpi
+from .._blas import SMALL, single_threaded
 from ..errors import InputError
 from ..modes import accepted_error
 from ..problem import QuadraticEigenproblem
@@ -183,13 +184,15 @@ def _trace_all(family, settings, modes, grid):
     tracer = ModeTracer(family, settings)
     out = []
     try:
-        for w0, x in modes:
-            f0, s0 = family.factorizations, family.solves
-            res = tracer.trace(w0, family.local(x), grid)
-            work = {"factorizations": family.factorizations - f0,
-                    "solves": family.solves - s0, "steps": res.steps,
-                    "fallbacks": res.fallbacks}
-            out.append((res, work))
+        # many small factorizations and solves: BLAS threads do not pay (granslepc._blas)
+        with single_threaded(family.n <= SMALL):
+            for w0, x in modes:
+                f0, s0 = family.factorizations, family.solves
+                res = tracer.trace(w0, family.local(x), grid)
+                work = {"factorizations": family.factorizations - f0,
+                        "solves": family.solves - s0, "steps": res.steps,
+                        "fallbacks": res.fallbacks}
+                out.append((res, work))
     finally:
         tracer.destroy()
         family.destroy()
