@@ -90,8 +90,24 @@ def _three_products(indptr, indices, m, c, k, x, mx, cx, kx):  # pragma: no cove
         kx[i] = sk
 
 
+class _Slot:
+    """One factorization of P kept for later solves: its matrix, solver and shift."""
+
+    def __init__(self):
+        self.A = None
+        self.ksp = None  # SparseFamily: a KSP; DenseFamily: (lu, piv)
+        self.shift = None  # omega of the factorization
+
+
 class _Family:
-    """What both implementations share: norms, counters, dot products."""
+    """What both implementations share: norms, counters, dot products, factorization slots.
+
+    A family keeps one factorization per *slot*; :meth:`select` makes a slot
+    current, and :meth:`factor` / :meth:`solve` work on it. The branches traced
+    side by side (a mode and, past its critical damping, the other
+    overdamped branch) each keep their own, so that each can go on solving
+    with the factorization made near its own eigenvalue.
+    """
 
     def __init__(self, n, mpi, norms, frequency_unit):
         self.n = int(n)
@@ -100,7 +116,20 @@ class _Family:
         self.frequency_unit = float(frequency_unit)
         self.factorizations = 0
         self.solves = 0
-        self.shift = None  # omega of the factorization in use
+        self._slots = {}
+        self._slot = self.select(None)
+
+    def select(self, key):
+        """Make the factorization slot ``key`` current (a new, empty one if unknown)."""
+        if key not in self._slots:
+            self._slots[key] = _Slot()
+        self._slot = self._slots[key]
+        return self._slot
+
+    @property
+    def shift(self):
+        """The omega of the current slot's factorization (None before the first)."""
+        return self._slot.shift
 
     def sums(self, *values) -> np.ndarray:
         """Sum over ranks of several local partial sums at once (one allreduce)."""
@@ -161,7 +190,6 @@ class SparseFamily(_Family):
         self._serial = self.mpi.size == 1
         self._ip64 = np.asarray(self._indptr, np.int64)
         self._ii64 = np.asarray(self._indices, np.int64)
-        self._ksp = None
         self._fold_ksp = None
         self._xv, self._yv = M.createVecs()
         self._outs = [M.createVecLeft() for _ in range(3)]
@@ -209,27 +237,32 @@ class SparseFamily(_Family):
         """LU of ``P(omega, xi) = omega^2 M + i omega xi C - K`` (kept for :meth:`solve`)."""
         m, c, k = self._values
         vals = (omega * omega) * m + (1j * omega * xi) * c - k
-        self._A.setValuesCSR(self._indptr, self._indices, vals)
-        self._A.assemble()
-        if self._ksp is None:
-            self._ksp = _direct_ksp(self.comm, symmetric=True)
-        self._ksp.setOperators(self._A)
+        slot = self._slot
+        if slot.A is None:
+            slot.A = self._A.duplicate(copy=True)
+            slot.A.setOption(PETSc.Mat.Option.SYMMETRIC, True)  # complex symmetric
+            slot.ksp = _direct_ksp(self.comm, symmetric=True)
+        slot.shift = None
+        slot.A.setValuesCSR(self._indptr, self._indices, vals)
+        slot.A.assemble()
+        slot.ksp.setOperators(slot.A)
         try:
-            self._ksp.setUp()
+            slot.ksp.setUp()
         except PETSc.Error as exc:
             raise SolveFailure(f"LU of P({omega:.6g}) failed: {exc}") from None
         self.factorizations += 1
-        self.shift = omega
+        slot.shift = omega
 
     def solve(self, b) -> np.ndarray:
         """``P^-1 b`` with the last factorization (local rows)."""
         self._xv.setArray(b)
+        ksp = self._slot.ksp
         try:
-            self._ksp.solve(self._xv, self._yv)
+            ksp.solve(self._xv, self._yv)
         except PETSc.Error as exc:
             raise SolveFailure(f"solve with the LU of P failed: {exc}") from None
         self.solves += 1
-        if self._ksp.getConvergedReason() < 0:
+        if ksp.getConvergedReason() < 0:
             raise SolveFailure("solve with the LU of P diverged (singular factor)")
         return self._yv.getArray().copy()
 
@@ -305,10 +338,13 @@ class SparseFamily(_Family):
 
     def destroy(self):
         """Free the PETSc objects made here (not M, C, K)."""
-        for obj in (self._ksp, self._fold_ksp, self._A, self._xv, self._yv, *self._outs):
+        slots = [obj for slot in self._slots.values() for obj in (slot.ksp, slot.A)]
+        for obj in (*slots, self._fold_ksp, self._A, self._xv, self._yv, *self._outs):
             if obj is not None:
                 obj.destroy()
-        self._ksp = self._fold_ksp = None
+        self._fold_ksp = None
+        self._slots = {}
+        self.select(None)
 
 
 class DenseFamily(_Family):
@@ -331,7 +367,6 @@ class DenseFamily(_Family):
         self.Md, self.Cd, self.Kd = M, C, K
         self.rows = (0, self.n)
         self.is_last = True
-        self._lu = None
         self._petsc = None
 
     def apply(self, x):
@@ -358,14 +393,14 @@ class DenseFamily(_Family):
             lu, piv = sla.lu_factor(P, check_finite=False)
         if not np.all(np.isfinite(lu)) or np.any(np.diag(lu) == 0):
             raise SolveFailure(f"P({omega:.6g}) is exactly singular")
-        self._lu = (lu, piv)
+        self._slot.ksp = (lu, piv)
         self.factorizations += 1
-        self.shift = omega
+        self._slot.shift = omega
 
     def solve(self, b) -> np.ndarray:
         """``P^-1 b`` with the last factorization."""
         self.solves += 1
-        return sla.lu_solve(self._lu, b, check_finite=False)
+        return sla.lu_solve(self._slot.ksp, b, check_finite=False)
 
     def fold_solve(self, s, xi, cols, rows, corner, rhs, rhs_border):
         """Dense counterpart of :meth:`SparseFamily.fold_solve`."""

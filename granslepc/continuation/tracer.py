@@ -119,6 +119,17 @@ class TraceSettings:
         (decoupled modes may cross exactly); the MAC then tells them apart.
     krylov : int
         Krylov dimension (solves) of the neighbour estimate at every step.
+    history : int
+        Eigenvectors of the last points of a branch that span, with the
+        prediction, the first search space of the subspace corrector.
+    subspace_rate : float
+        The subspace corrector goes on while each expansion reduces the
+        backward error by at least this factor.
+    subspace_max : int
+        Expansions (solves) of the subspace corrector before it gives up.
+    neighbour_every : int
+        The neighbour estimate is renewed after a step with a new
+        factorization, and at least every this many steps.
     """
 
     eta_target: float
@@ -132,6 +143,10 @@ class TraceSettings:
     gap_fraction: float = 0.5
     gap_floor: float = 1e-6
     krylov: int = 3
+    history: int = 5
+    subspace_rate: float = 0.5
+    subspace_max: int = 10
+    neighbour_every: int = 4
 
 
 @dataclass
@@ -151,6 +166,8 @@ class _Point:
     eta: float
     h: float = np.inf  # next step size
     nb: _Point | None = None  # the nearest other eigenpair, estimated
+    nb_age: int = 0  # steps since the estimate was made
+    older: tuple = ()  # eigenvectors of the preceding points of the branch, newest first
 
     def gap_limit(self, fraction, floor) -> float:
         """Largest step that closes the gap to the estimated neighbour by ``fraction``."""
@@ -279,6 +296,7 @@ class _Walker:
     prev: _Point | None = None
     ep: _EP | None = None  # located ahead, not yet passed
     tries: int = 0
+    slot: str = "main"  # the family's factorization slot this branch works with
 
     def value(self, pt=None) -> complex:
         """The eigenvalue this branch stands for at pt (default its current point)."""
@@ -333,8 +351,12 @@ class ModeTracer:
 
         w is the Rayleigh root nearest ``guess`` (``guess`` itself if ``fixed``).
         """
+        Mx, Cx, Kx = self.fam.apply(x)
+        return self._pair(xi, x, Mx, Cx, Kx, guess, axis, fixed)
+
+    def _pair(self, xi, x, Mx, Cx, Kx, guess, axis=False, fixed=False) -> _Point:
+        """:meth:`_evaluate` with the products ``M x, C x, K x`` given."""
         fam = self.fam
-        Mx, Cx, Kx = fam.apply(x)
         m, c, k, xx, hm, hc = fam.sums(np.dot(x, Mx), np.dot(x, Cx), np.dot(x, Kx),
                                        np.vdot(x, x).real, np.vdot(x, Mx).real,
                                        np.vdot(x, Cx).real)
@@ -369,14 +391,35 @@ class ModeTracer:
         return x / d
 
     # ============================================================ corrector
-    def _correct(self, xi, omega, x, cvec, accept, axis=False):
-        """Newton on the bordered system from (omega, x) at xi; (point, None) or (None, why)."""
+    def _correct(self, xi, omega, x, cvec, accept, axis=False, space=None, gap=None):
+        """The pair at xi near the prediction (omega, x); (point, None) or (None, why).
+
+        With ``space`` (eigenvectors of the preceding points of the branch) and
+        ``gap`` (the distance to the estimated neighbour) the subspace corrector
+        (:meth:`_subspace`) is tried first with the factorization in use; if it
+        does not reach the backward error with
+        an accepted pair, Newton on the bordered system (a new factorization
+        at its first iteration) takes over from the best accepted pair it
+        found, or from the prediction.
+        """
         cfg, fam = self.cfg, self.fam
+        best = None
+        if space is not None and gap is not None and fam.shift is not None:
+            try:
+                done, best = self._subspace(xi, omega, x, cvec, accept, axis, space, gap)
+            except SolveFailure as exc:
+                log.debug("subspace corrector at xi = %.6g: %s", xi, exc)
+                done = None
+            if done is not None:
+                return done, None
         try:
-            x = self._normalize(cvec, np.asarray(x, complex))
-            if axis:
-                x = x.real.astype(complex)
-            cur = self._evaluate(xi, x, omega, axis)
+            if best is not None:
+                cur = best
+            else:
+                x = self._normalize(cvec, np.asarray(x, complex))
+                if axis:
+                    x = x.real.astype(complex)
+                cur = self._evaluate(xi, x, omega, axis)
             fresh_next = True
             sigma = None
             for _ in range(cfg.max_newton + 1):
@@ -405,6 +448,96 @@ class ModeTracer:
         except SolveFailure as exc:
             log.debug("corrector at xi = %.6g: %s", xi, exc)
             return None, "newton"
+
+    def _subspace(self, xi, omega_p, x_p, cvec, accept, axis, space, gap):
+        """Rayleigh-Ritz corrector with the factorization in use (no new factorization).
+
+        The search space V starts as the prediction x_p and the eigenvectors
+        ``space`` of the preceding points (orthonormalized, dependent ones
+        dropped). On it the complex-symmetric projection of the family,
+        ``z^2 V^T M V + i z xi V^T C V - V^T K V``, is solved exactly (a 2q x 2q
+        companion pencil); its eigenvalue nearest the predicted omega gives the
+        Ritz pair ``(z, V y)``, for which ``x^T P(z) x = 0`` (z is its Rayleigh
+        root, as in Newton). Until that pair reaches the backward error, V is
+        expanded by ``P(sigma)^-1 r`` (r its residual, sigma the shift of the
+        factorization in use, at an earlier point): residual inverse iteration
+        accelerated by the subspace, so that eigenvalues near sigma that pull a
+        plain iteration away are resolved in V instead. It stops after
+        ``subspace_max`` expansions, or when an expansion reduces the backward
+        error by less than ``subspace_rate`` (the factorization has gone stale).
+        A pair farther than ``gap / 2`` from the prediction (``gap``: the
+        distance from the preceding point to its estimated neighbour) is
+        never taken.
+
+        Returns
+        -------
+        (point, best): the converged pair if it passes ``accept`` (else None), and
+        the accepted pair of least backward error seen (None if none).
+        """
+        fam, cfg = self.fam, self.cfg
+        V, MV, CV, KV = [], [], [], []
+
+        def add(v):
+            v = np.asarray(v, complex)
+            if axis:
+                v = v.real.astype(complex)
+            n0 = np.sqrt(fam.sums(np.vdot(v, v).real)[0].real)
+            if V:
+                B = np.column_stack(V)
+                for _ in range(2):  # classical Gram-Schmidt, twice
+                    v = v - B @ _allsum(fam, B.conj().T @ v)
+            nv = np.sqrt(fam.sums(np.vdot(v, v).real)[0].real)
+            if not nv > 1e-8 * n0:
+                return False
+            v = v / nv
+            for lst, a in zip((V, MV, CV, KV), (v, *fam.apply(v)), strict=True):
+                lst.append(a)
+            return True
+
+        for v in (x_p, *space):
+            add(v)
+        best, prev = None, None
+        for it in range(cfg.subspace_max + 1):
+            Vm, Mm, Cm, Km = (np.column_stack(a) for a in (V, MV, CV, KV))
+            Mp, Cp, Kp = (_allsum(fam, Vm.T @ A) for A in (Mm, Cm, Km))
+            q = Mp.shape[0]
+            eye, zero = np.eye(q), np.zeros((q, q))
+            try:
+                z, Y = sla.eig(np.block([[zero, eye], [Kp, (-1j * xi) * Cp]]),
+                               np.block([[eye, zero], [zero, Mp]]), check_finite=False)
+            except (sla.LinAlgError, ValueError):
+                break
+            ok = np.isfinite(z)
+            if axis:  # the real projection's eigenvalues on the imaginary axis
+                ok &= np.abs(z.real) <= 1e-8 * np.abs(z)
+            if not ok.any():
+                break
+            j = int(np.flatnonzero(ok)[np.argmin(np.abs(z[ok] - omega_p))])
+            y = Y[:q, j]
+            u, Mu, Cu, Ku = Vm @ y, Mm @ y, Cm @ y, Km @ y
+            d = fam.sums(np.dot(cvec, u))[0]
+            if d == 0 or not np.isfinite(d):
+                break
+            u, Mu, Cu, Ku = u / d, Mu / d, Cu / d, Ku / d
+            if axis:
+                u, Mu, Cu, Ku = (a.real.astype(complex) for a in (u, Mu, Cu, Ku))
+            cur = self._pair(xi, u, Mu, Cu, Ku, z[j], axis)
+            if not np.isfinite(cur.eta):
+                break
+            # the identity of the pair: as for Newton, whose basin it is, the step
+            # control keeps the prediction within a tenth of the neighbour distance of
+            # the branch; a Ritz pair farther than half of it is not taken
+            ok = abs(cur.omega - omega_p) <= 0.5 * gap and accept(cur) is None
+            if cur.eta <= cfg.eta_target:
+                return (cur if ok else None), None
+            if ok and (best is None or cur.eta < best.eta):
+                best = cur
+            if it == cfg.subspace_max or (prev is not None and cur.eta > cfg.subspace_rate * prev):
+                break
+            prev = cur.eta
+            if not add(fam.solve(cur.residual)):
+                break
+        return None, best
 
     def _factor(self, omega, xi):
         """Factorize P(omega, xi); an omega exact to roundoff (a zero pivot) is moved off."""
@@ -624,7 +757,12 @@ class ModeTracer:
                 omega_p = 1j * omega_p.imag
             accept = self._identity(pt, axis)
             lus = self.fam.factorizations
-            new, why = self._correct(xi_new, omega_p, x_p, np.conj(pt.x), accept, axis)
+            # the subspace corrector where a factorization is worth saving, and only with
+            # a neighbour estimate (the distance that guards the branch's identity)
+            subspace = self.fam.kind != "dense" and pt.nb is not None
+            new, why = self._correct(xi_new, omega_p, x_p, np.conj(pt.x), accept, axis,
+                                     space=(pt.x, *pt.older) if subspace else None,
+                                     gap=abs(pt.nb.omega - pt.omega) if subspace else None)
             if new is None and why == "newton" and not near_fold:
                 # Newton failed: ask the eigensolver; a failed identity test (the vector
                 # turned too far, or the pair left its side) is answered by a shorter step
@@ -641,10 +779,12 @@ class ModeTracer:
             cuts = 0
             self.steps += 1
             self._adapt(new, pt, h, omega_p, 1 if prev is None else 2)
-            if self.fam.factorizations > lus:
+            new.older = (pt.x, *pt.older)[:cfg.history - 1]
+            if self.fam.factorizations > lus or pt.nb is None or \
+                    pt.nb_age + 1 >= cfg.neighbour_every:
                 new.nb = self._neighbour(new, pt.nb)
-            elif pt.nb is not None:  # no new factorization: carry the estimate along
-                new.nb = _carried(pt.nb, h)
+            else:  # carry the estimate along its tangent
+                new.nb, new.nb_age = _carried(pt.nb, h), pt.nb_age + 1
             prev, pt = pt, new
         return pt, prev
 
@@ -796,6 +936,7 @@ class ModeTracer:
         call whose axis branches lie beyond it, or None).
         """
         reached = None
+        self.fam.select(w.slot)
         while True:
             ep = w.ep
             if ep is not None:
@@ -875,6 +1016,7 @@ class ModeTracer:
         res = _Result(omega=np.full(n_xi, nan), eta=np.full(n_xi, np.nan),
                       partner=np.full(n_xi, nan), partner_eta=np.full(n_xi, np.nan))
         steps0, fall0, folds0 = self.steps, self.fallbacks, self.folds
+        self.fam.select("main")
         main = _Walker("complex", +1, self._start(omega0, np.asarray(x0, complex)))
         partner = None
         for i, g in enumerate(grid):
@@ -882,7 +1024,7 @@ class ModeTracer:
             res.omega[i], res.eta[i] = main.value(pair), pair.eta
             if ep is not None and partner is None:
                 res.xi_c, res.omega_c = ep.xi, ep.omega
-                partner = _Walker("complex", -1, None, ep=ep)
+                partner = _Walker("complex", -1, None, ep=ep, slot="partner")
             if partner is not None:
                 pair, _ = self._walk(partner, g)
                 res.partner[i], res.partner_eta[i] = partner.value(pair), pair.eta
