@@ -125,9 +125,12 @@ def _solve_gep(problem, manager, nev, t, tol, nM, nK):
     Xm.destroy()
     w2, C = sla.eigh(H, G)
     # the nev asked are the nev nearest t^2 in omega^2: every omega^2 within r2 of t^2
-    # was found, i.e. every omega_0 in [sqrt(t^2 - r2), sqrt(t^2 + r2)]
+    # was found, i.e. every omega_0 in [sqrt(t^2 - r2), sqrt(t^2 + r2)]; when r2 >= t^2
+    # that interval starts at 0, below which there is no omega_0 (K >= 0): only its
+    # upper end bounds what is known (a target below the spectrum needs no second solve)
     r2 = float(np.sort(np.abs(w2 - t * t))[min(nev, len(w2)) - 1])
-    trusted = min(t - np.sqrt(max(t * t - r2, 0.0)), np.sqrt(t * t + r2) - t)
+    upper = np.sqrt(t * t + r2) - t
+    trusted = upper if r2 >= t * t else min(t - np.sqrt(t * t - r2), upper)
     return np.sqrt(np.clip(w2, 0.0, None)), X @ C, trusted
 
 

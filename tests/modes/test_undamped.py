@@ -102,3 +102,28 @@ def test_undamped_target_on_an_undamped_frequency_is_named():
     p = QuadraticEigenproblem.from_matrices(M, 0 * M, sp.diags(w**2).tocsr())
     with pytest.raises(InputError, match="undamped frequency"):
         undamped_modes(p, nev=3, target=w[10])
+
+
+def test_undamped_target_below_the_spectrum_is_one_solve(monkeypatch):
+    """A target below every omega_0: the nearest are the lowest, known complete after one
+    EPS (the omega-interval the converged pairs cover reaches down to 0). The search used
+    to double its request up to all n modes, since it took 0 as an unknown lower end."""
+    import scipy.sparse as sp
+
+    from granslepc.modes import undamped as undamped_module
+    from granslepc.problem import QuadraticEigenproblem
+    n = 200
+    w = np.linspace(5.0, 50.0, n)
+    M = sp.identity(n, format="csr")
+    p = QuadraticEigenproblem.from_matrices(M, 0 * M, sp.diags(w**2).tocsr())
+    calls = []
+    solve = undamped_module._solve_gep
+
+    def counted(problem, manager, ask, *args):
+        calls.append(ask)
+        return solve(problem, manager, ask, *args)
+
+    monkeypatch.setattr(undamped_module, "_solve_gep", counted)
+    omega0, _ = undamped_modes(p, nev=3, target=0.5)
+    np.testing.assert_allclose(omega0, w[:3], rtol=1e-10)
+    assert calls == [3]
