@@ -1,7 +1,7 @@
 """Exceptions raised by granslepc. Each names the problem in words."""
 
 __all__ = ["GranslepcError", "InputError", "PackingFileError", "CatalogError",
-           "PetscBuildError", "ConvergenceError", "AccuracyError"]
+           "PetscBuildError", "ConvergenceError", "ContinuationWarning", "AccuracyError"]
 
 
 class GranslepcError(Exception):
@@ -30,3 +30,7 @@ class ConvergenceError(GranslepcError, RuntimeError):
 
 class AccuracyError(GranslepcError, RuntimeError):
     """A result misses its accuracy requirement (e.g. a backward error above tolerance)."""
+
+
+class ContinuationWarning(RuntimeWarning):
+    """A traced branch past its critical damping ends early (its later points are NaN)."""

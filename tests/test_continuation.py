@@ -388,3 +388,56 @@ def test_mpi_arguments_must_agree(comm):
         else:
             with pytest.raises(InputError, match="differ"):
                 trace_modes(model, mine["xi"], start=mine["start"])
+
+
+def _fail_walks_after(monkeypatch, which, xi_fail):
+    """Make the continuation of one walker ('main' or 'partner') fail from xi_fail on."""
+    from granslepc.continuation import tracer as tracer_module
+    from granslepc.errors import ConvergenceError
+
+    walk = tracer_module.ModeTracer._walk
+
+    def failing(self, w, g):
+        if w.slot == which and g >= xi_fail:
+            raise ConvergenceError("no eigenpair found (made to fail by the test)")
+        return walk(self, w, g)
+
+    monkeypatch.setattr(tracer_module.ModeTracer, "_walk", failing)
+
+
+@pytest.mark.parametrize("which", ["main", "partner"])
+def test_a_branch_lost_past_xi_c_ends_with_nan_and_a_warning(monkeypatch, which):
+    """Past xi_c a branch the continuation cannot follow (overdamped branches of different
+    modes meeting again) ends there with NaN and a ContinuationWarning; xi_c, the points
+    before, and the other branch are those of an undisturbed trace."""
+    from granslepc.errors import ContinuationWarning
+
+    model = _model(14, "slip", "contact")
+    w0, _ = _undamped(14, "slip")
+    xi_c0 = 2 / w0[0]
+    xi = np.linspace(0.0, 3 * xi_c0, 13)
+    ref = trace_modes(model, xi, start=[w0[0]], method="dense")
+    assert np.isfinite(ref.xi_c[0]) and ref.xi_c[0] < xi[-3]
+    fail_at = xi[-3]  # past xi_c (in reduced units inside the tracer)
+    _fail_walks_after(monkeypatch, which, fail_at / model.time_unit)
+    with pytest.warns(ContinuationWarning, match="ends before xi"):
+        tr = trace_modes(model, xi, start=[w0[0]], method="dense")
+    assert tr.xi_c[0] == ref.xi_c[0]
+    lost, kept = (tr.omega, tr.partner) if which == "main" else (tr.partner, tr.omega)
+    lost_ref, kept_ref = (ref.omega, ref.partner) if which == "main" \
+        else (ref.partner, ref.omega)
+    assert np.isfinite(lost_ref[-3:]).all() and np.isnan(lost[-3:]).all()
+    np.testing.assert_array_equal(lost[:-3], lost_ref[:-3])
+    np.testing.assert_array_equal(kept, kept_ref)
+
+
+def test_a_branch_lost_before_xi_c_is_an_error(monkeypatch):
+    """Before xi_c the mode itself would be lost (and its xi_c with it): that raises."""
+    from granslepc.errors import ConvergenceError
+
+    model = _model(14, "slip", "contact")
+    w0, _ = _undamped(14, "slip")
+    xi = np.linspace(0.0, 3 * 2 / w0[0], 13)
+    _fail_walks_after(monkeypatch, "main", xi[2] / model.time_unit)
+    with pytest.raises(ConvergenceError, match="made to fail"):
+        trace_modes(model, xi, start=[w0[0]], method="dense")

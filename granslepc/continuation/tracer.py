@@ -73,12 +73,13 @@ Exceptional points
 from __future__ import annotations
 
 import logging
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
 
-from ..errors import ConvergenceError, InputError
+from ..errors import ContinuationWarning, ConvergenceError, InputError
 from .operators import OPTIONS_PREFIX, SolveFailure
 
 __all__ = ["TraceSettings", "ModeTracer"]
@@ -1019,18 +1020,44 @@ class ModeTracer:
         self.fam.select("main")
         main = _Walker("complex", +1, self._start(omega0, np.asarray(x0, complex)))
         partner = None
+        going = {"branch": True, "partner": True}
         for i, g in enumerate(grid):
-            pair, ep = self._walk(main, g)
-            res.omega[i], res.eta[i] = main.value(pair), pair.eta
-            if ep is not None and partner is None:
-                res.xi_c, res.omega_c = ep.xi, ep.omega
-                partner = _Walker("complex", -1, None, ep=ep, slot="partner")
-            if partner is not None:
-                pair, _ = self._walk(partner, g)
-                res.partner[i], res.partner_eta[i] = partner.value(pair), pair.eta
+            if going["branch"]:
+                try:
+                    pair, ep = self._walk(main, g)
+                except ConvergenceError as exc:
+                    if partner is None:
+                        raise  # before xi_c: the mode itself is lost
+                    going["branch"] = self._ended(omega0, "branch", g, exc)
+                else:
+                    res.omega[i], res.eta[i] = main.value(pair), pair.eta
+                    if ep is not None and partner is None:
+                        res.xi_c, res.omega_c = ep.xi, ep.omega
+                        partner = _Walker("complex", -1, None, ep=ep, slot="partner")
+            if partner is not None and going["partner"]:
+                try:
+                    pair, _ = self._walk(partner, g)
+                except ConvergenceError as exc:
+                    going["partner"] = self._ended(omega0, "partner", g, exc)
+                else:
+                    res.partner[i], res.partner_eta[i] = partner.value(pair), pair.eta
         res.steps, res.fallbacks = self.steps - steps0, self.fallbacks - fall0
         res.exceptional_points = self.folds - folds0
         return res
+
+    def _ended(self, omega0, which, xi, exc) -> bool:
+        """Warn that a branch past xi_c stops at xi (its later points stay NaN); False.
+
+        Past the critical damping the overdamped branches of different modes can
+        meet again (contact damping); where the continuation cannot get through
+        such a point the branch ends there, rather than the whole trace.
+        """
+        warnings.warn(
+            f"trace from omega_0 = {omega0 * self.fam.frequency_unit:.6g} rad/s: the "
+            f"{'traced branch' if which == 'branch' else 'partner branch'} past xi_c ends "
+            f"before xi = {self._si_xi(xi):.6g} s, its later points are NaN ({exc})",
+            ContinuationWarning, stacklevel=3)
+        return False
 
     def destroy(self):
         """Free the eigensolver of the fallback."""

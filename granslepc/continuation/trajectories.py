@@ -55,7 +55,10 @@ class Trajectories:
         through such points by one rule, the member with Re omega > 0 going with
         the branch whose |omega| falls, the mirror image with the one whose
         |omega| rises (``granslepc.continuation.tracer``), so that with
-        ``start="all"`` each row lists every eigenvalue once.
+        ``start="all"`` each row lists every eigenvalue once. Where the
+        continuation cannot get through such a later point, that branch (or the
+        traced one, past xi_c) ends there: its later points are NaN and a
+        :class:`~granslepc.errors.ContinuationWarning` names the mode and xi.
     backward_error, partner_backward_error : (n_xi, n_modes) ndarray
         Backward error (Tisseur, 2-norms, as ``ModeSet.backward_error``) of
         every point of ``omega`` and ``partner``.
