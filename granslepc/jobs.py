@@ -482,19 +482,26 @@ PAPER_TRACED = [6.5e3, 10.2e3, 15e3]
 def paper_job(data_dir, quick: bool = False) -> dict:
     """The job that reproduces the paper's figures on the shipped N = 14 and N = 400 packings.
 
-    N = 14 (stick, 84 dof): all modes at four xi (dense) and all 84 modes traced
-    in xi (Fig. 3); N = 400 (stick): all modes at the four xi of Fig. 4, the
-    three modes nearest the paper's traced frequencies plus a spread of others
-    (Figs. 4, 7), frequency-domain spectra (Figs. 2, 6), the modal spectrum at
-    0.06 ms (Fig. 5) and DEM shaking at 0.08 and 0.8 ms (Fig. 2). ``quick``
-    shrinks every grid and traces every 28th N = 14 mode (a smoke run; not the
-    paper). Paths are those of
-    ``data_dir``; the undamped frequencies of all N = 14 modes are computed here.
+    Both packings with perfect stick: the paper's model, 6 dof per grain
+    (displacements and rotations), so N = 14 has the 84 modes of its Fig. 3 and
+    N = 400 the 2400 of its Fig. 4. N = 14: all modes at four xi (dense) and all
+    84 modes traced in xi (Fig. 3). N = 400: all modes at the four xi of Fig. 4;
+    traced, the three modes nearest the paper's traced frequencies (Fig. 4) and
+    four more spread over the spectrum (with N = 14's 84, the points of Fig. 7);
+    frequency-domain spectra (Figs. 2, 6), the modal spectrum at 0.06 ms (Fig. 5)
+    and DEM shaking at 0.08 and 0.8 ms (Fig. 2) at three frequencies from 1e4
+    rad/s up (below that a run must wait for transients decaying at ~ xi omega^2
+    / 2: a quarter of a second of DEM at 1e3 rad/s and 0.08 ms, minutes of run
+    time), without the repeat at half the amplitude. The spectra run from 2e2 to
+    2e5 rad/s: the paper's band and on up to this packing's lowest modes.
+    ``quick`` shrinks every grid and traces every 28th N = 14 mode (a smoke run;
+    not the paper). Paths are those of ``data_dir``; the undamped frequencies of
+    all N = 14 modes are computed here.
     """
     data_dir = Path(data_dir)
     n14, n400 = str(data_dir / "packing_N14.h5"), str(data_dir / "packing_N400.h5")
     system = {"friction": "stick", "damping_model": "contact", "rattlers": "remove"}
-    n_xi, n_omega, n_dem = (8, 20, 2) if quick else (60, 300, 6)
+    n_xi, n_omega, n_dem = (8, 20, 2) if quick else (60, 300, 3)
     trace_xi = xi_grid(1e-8, 2e-3, n_xi)
     from .io.formats import read_packing
 
@@ -503,12 +510,13 @@ def paper_job(data_dir, quick: bool = False) -> dict:
     if quick:
         start14 = start14[::28]
     # the traced N = 400 modes: the undamped modes nearest the paper's three and a spread
-    targets = PAPER_TRACED + ([] if quick else [float(w) for w in np.geomspace(1e3, 3e5, 16)])
+    targets = PAPER_TRACED + ([] if quick else [float(w) for w in np.geomspace(6e4, 4e5, 4)])
     start400 = nearest_undamped(build_model(read_packing(n400), {"packing": n400, **system}),
                                 targets)
-    omega = [float(w) for w in np.geomspace(2e2, 3e4, n_omega)]
-    # (a DEM run lasts a few periods: the quick run shakes only at the higher frequencies)
-    dem_omega = [float(w) for w in np.geomspace(1e4 if quick else 1e3, 2e4, n_dem)]
+    # the paper's band (to 3e4 rad/s) and on to 2e5, where this packing's lowest modes are
+    omega = [float(w) for w in np.geomspace(2e2, 3e4 if quick else 2e5, n_omega)]
+    # DEM runs wait ~10 / min(xi omega^2 / 2, 1 / xi) for transients: from 1e4 rad/s up
+    dem_omega = [float(w) for w in np.geomspace(1e4, 2e4 if quick else 9e4, n_dem)]
     tasks = [
         {"kind": "modes", "system": "N14", "xi": PAPER_XI["fig4"], "solve": {"method": "dense"}},
         {"kind": "trajectories", "system": "N14", "xi": trace_xi, "start": start14,
@@ -525,8 +533,10 @@ def paper_job(data_dir, quick: bool = False) -> dict:
                       "spectrum": f"direct-{xi * 1e3:g}ms", "xi": xi, "omega": omega,
                       "method": "direct", "block": 50})
     for xi in PAPER_XI["fig2"]:
+        # one run per frequency (the repeat at half the amplitude is left to the tests)
         tasks.append({"kind": "shake", "system": "N400", "spectrum": f"dem-{xi * 1e3:g}ms",
-                      "xi": xi, "omega": dem_omega, "block": 1})
+                      "xi": xi, "omega": dem_omega, "block": 1,
+                      "options": {"check_linearity": False}})
     return {"systems": {"N14": {"packing": n14, **system}, "N400": {"packing": n400, **system}},
             "tasks": tasks}
 
