@@ -61,8 +61,8 @@ import scipy.sparse.linalg as spla
 from .._mpi import on_root
 from ..errors import AccuracyError, InputError
 
-__all__ = ["inertia_count", "contour_count", "overdamped_shift", "certify_overdamped",
-           "DENSE_MAX"]
+__all__ = ["window_intervals", "inertia_count", "contour_count", "overdamped_shift",
+           "certify_overdamped", "DENSE_MAX"]
 
 #: The dense counts and certificates (LDL^T, Cholesky on rank 0) take n <= DENSE_MAX.
 DENSE_MAX = 8000
@@ -85,6 +85,28 @@ def _below(K, M, s: float) -> int:
     return neg
 
 
+def window_intervals(xi: float, a: float, b: float) -> list:
+    """The ``omega_0^2`` intervals whose modes have Re omega in [a, b], for ``B = xi K``.
+
+    ``f(omega_0) = omega_0 sqrt(1 - (xi omega_0 / 2)^2)`` rises from 0 to its maximum
+    1/xi at ``omega_0^2 = 2/xi^2`` and falls back to 0 at critical damping, so
+    ``a <= f <= b`` is ``[s_-(a), s_-(b)]`` and ``[s_+(b), s_+(a)]``, one interval
+    ``[s_-(a), s_+(a)]`` when ``b >= 1/xi``, none when ``a >= 1/xi``; ``B = 0``:
+    ``[a^2, b^2]``. Problem units, a list of ``(lo, hi)``.
+    """
+    if xi == 0:
+        return [(a * a, b * b)]
+
+    def s(r, sign):
+        return (2.0 / xi**2) * (1.0 + sign * np.sqrt(max(0.0, 1.0 - (xi * r) ** 2)))
+
+    if a * xi >= 1:
+        return []
+    if b * xi >= 1:
+        return [(s(a, -1), s(a, +1))]
+    return [(s(a, -1), s(b, -1)), (s(b, +1), s(a, +1))]
+
+
 def inertia_count(M, K, xi: float, a: float, b: float) -> int:
     """Number of modes with Re omega in [a, b] for ``B = xi K`` (problem units).
 
@@ -92,18 +114,7 @@ def inertia_count(M, K, xi: float, a: float, b: float) -> int:
     """
     if K.shape[0] > DENSE_MAX:
         raise InputError(f"the inertia count is dense (n <= {DENSE_MAX}); use the contour count")
-    if xi == 0:
-        intervals = [(a * a, b * b)]
-    else:
-        def s(r, sign):
-            return (2.0 / xi**2) * (1.0 + sign * np.sqrt(max(0.0, 1.0 - (xi * r) ** 2)))
-        if a * xi >= 1:
-            return 0
-        if b * xi >= 1:
-            intervals = [(s(a, -1), s(a, +1))]
-        else:
-            intervals = [(s(a, -1), s(b, -1)), (s(b, +1), s(a, +1))]
-    return sum(_below(K, M, hi) - _below(K, M, lo) for lo, hi in intervals)
+    return sum(_below(K, M, hi) - _below(K, M, lo) for lo, hi in window_intervals(xi, a, b))
 
 
 def overdamped_shift(M, B, K, *, per_decade=2, decades=10):

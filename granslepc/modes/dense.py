@@ -7,16 +7,33 @@ With ``omega = i lambda`` the problem is the real symmetric
 (Fan, Lin and Van Dooren 2004: ``lambda = gamma mu``) makes the coefficients of
 ``mu^2 I + mu B~/gamma + K~/gamma^2`` of order one, which is what keeps the
 backward errors at roundoff level when the SI coefficients span ten orders of
-magnitude. The companion matrix ``[[0, I], [-K^, -B^]]`` (2n x 2n, real) is
-then solved by LAPACK ``dgeev``: real arithmetic, a standard (not generalized)
-problem. Eigenvectors come from the block of the state vector ``[x, mu x]``
-with the larger weight (Higham, Li and Tisseur 2007).
+magnitude. The companion matrix ``A = [[0, I], [-K^, -B^]]`` (2n x 2n, real) is
+then solved in real arithmetic as a standard (not generalized) problem.
+
+Eigenvectors come from one block of the state vector ``[x, mu x]``: the top one
+for ``|mu| <= 1``, the bottom one (divided by mu) above (Higham, Li and Tisseur
+2007). Every eigenvalue has ``|mu| <= 1 + ||B^||_2 / gamma`` (from the scalar
+quadratic ``mu^2 + mu x^H B^ x / gamma + x^H K^ x / gamma^2 = 0`` of a unit
+eigenvector), so when ``||B^||_inf <= gamma`` (light damping, ``|mu| <= 2``) only
+the top block is needed, and only its n rows of the Schur vectors are formed:
+balancing and Hessenberg reduction (``dgebal``, ``dgehrd``, ``dorghr``), the
+multishift QR ``dlaqr0`` with its transformations applied to rows ``1..n`` of Z
+only (its ``iloz``, ``ihiz``), the eigenvectors V of the quasi-triangular T
+(``dtrevc``) and one product ``D Z[:n] V``. That is ``dgeev``'s algorithm, which
+updates all 2n rows, for about 0.8 of its work (measured single-threaded on
+N = 400 frictionless; LAPACK through scipy's ``cython_lapack``). Heavier damping
+uses ``dgeev`` and the block choice. Without vectors (``vectors=False``):
+``dgeev``'s eigenvalue-only path (``scipy.linalg.eigvals``), about half the work.
 """
 
 from __future__ import annotations
 
+import ctypes
+import functools
+
 import numpy as np
 import scipy.linalg as sla
+from scipy.linalg import cython_lapack, lapack
 
 from .._mpi import on_root
 from .requests import All, NearTarget, Pairs, Window
@@ -26,6 +43,90 @@ __all__ = ["dense_modes", "DenseSolver", "DENSE_AUTO_MAX"]
 
 #: method="auto" solves problems with at most this many dofs densely.
 DENSE_AUTO_MAX = 200
+
+
+def _capsule_function(name, nargs):
+    """A ctypes callable for scipy's cython_lapack routine ``name`` (all pointer arguments)."""
+    capsule = cython_lapack.__pyx_capi__[name]
+    get_name = ctypes.PYFUNCTYPE(ctypes.c_char_p, ctypes.py_object)(
+        ("PyCapsule_GetName", ctypes.pythonapi))
+    get_pointer = ctypes.PYFUNCTYPE(ctypes.c_void_p, ctypes.py_object, ctypes.c_char_p)(
+        ("PyCapsule_GetPointer", ctypes.pythonapi))
+    address = get_pointer(capsule, get_name(capsule))
+    return ctypes.CFUNCTYPE(None, *([ctypes.c_void_p] * nargs))(address)
+
+
+@functools.cache
+def _lapack():
+    """``(dlaqr0, dtrevc)`` of the LAPACK scipy links (looked up once per process)."""
+    return _capsule_function("dlaqr0", 16), _capsule_function("dtrevc", 14)
+
+
+def _ref(value, ctype=ctypes.c_int):
+    return ctypes.byref(ctype(value))
+
+
+def _ptr(a):
+    return a.ctypes.data_as(ctypes.c_void_p)
+
+
+def _eig_rows(A, rows: int):
+    """Eigenvalues of the real ``A`` (N x N) and rows ``[0, rows)`` of its right eigenvectors.
+
+    Diagonal balancing (``dgebal``) and Hessenberg reduction, then ``dlaqr0``
+    updating only those rows of the Schur vectors, ``dtrevc`` for the eigenvectors V
+    of T, and ``D Z[:rows] V``. Returns
+    ``(lam (N,) complex, X (rows, N) complex)``, or None if the QR iteration failed
+    (then ``dgeev`` is used). One process.
+    """
+    laqr0, trevc = _lapack()
+    N = A.shape[0]
+    # diagonal balancing, as dgeev does (no permutation, so rows [0, rows) stay first):
+    # A = D A_b D^-1, eigenvectors D x_b
+    A, _, _, scale, info = lapack.dgebal(A, scale=1, permute=0, overwrite_a=1)
+    if info:
+        return None
+    ht, tau, info = lapack.dgehrd(A, lwork=int(lapack.dgehrd_lwork(N)[0]), overwrite_a=1)
+    q, info2 = lapack.dorghr(ht, tau, lwork=int(lapack.dorghr_lwork(N)[0]))
+    if info or info2:
+        return None
+    Z = np.asfortranarray(q[:rows])
+    del q
+    H = np.asfortranarray(np.triu(ht, -1))
+    del ht
+    wr, wi = np.zeros(N), np.zeros(N)
+    info = ctypes.c_int(0)
+
+    def qr(H, Z, work, lwork):
+        laqr0(_ref(1), _ref(1), _ref(N), _ref(1), _ref(N), _ptr(H), _ref(N), _ptr(wr),
+              _ptr(wi), _ref(1), _ref(rows), _ptr(Z), _ref(rows), _ptr(work), _ref(lwork),
+              ctypes.byref(info))
+
+    query = np.zeros(1)
+    qr(H, Z, query, -1)
+    lwork = max(int(query[0]), N)
+    qr(H, Z, np.zeros(lwork), lwork)
+    if info.value != 0:
+        return None
+    T = np.asfortranarray(np.triu(H, -1))  # dlaqr0 uses the lower triangle as workspace
+    del H
+    V = np.zeros((N, N), order="F")
+    m = ctypes.c_int(0)
+    trevc(ctypes.byref(ctypes.c_char(b"R")), ctypes.byref(ctypes.c_char(b"A")),
+          _ptr(np.zeros(1, np.intc)), _ref(N), _ptr(T), _ref(N), _ptr(np.zeros(1)), _ref(1),
+          _ptr(V), _ref(N), _ref(N), ctypes.byref(m), _ptr(np.zeros(3 * N)),
+          ctypes.byref(info))
+    if info.value != 0:
+        return None
+    del T
+    Xr = Z @ V
+    Xr *= scale[:rows, None]
+    del V, Z
+    X = Xr.astype(complex)
+    pair = np.flatnonzero(wi > 0)  # columns j, j + 1: real and imaginary parts
+    X[:, pair] = Xr[:, pair] + 1j * Xr[:, pair + 1]
+    X[:, pair + 1] = np.conj(X[:, pair])
+    return wr + 1j * wi, X
 
 
 def _dense_rank0(M, B, K, vectors: bool):
@@ -43,19 +144,26 @@ def _dense_rank0(M, B, K, vectors: bool):
         Bt = sla.solve_triangular(L, sla.solve_triangular(L, B.toarray(), lower=True).T,
                                   lower=True)
     gamma = np.sqrt(max(np.abs(Kt).sum(axis=1).max(), np.finfo(float).tiny))
-    A = np.zeros((2 * n, 2 * n))
-    A[:n, n:] = np.eye(n)
-    A[n:, :n] = -Kt / gamma**2
-    A[n:, n:] = -Bt / gamma
-    del Kt, Bt
-    if vectors:
-        mu, V = sla.eig(A, check_finite=False, overwrite_a=True)
-    else:
-        mu = sla.eigvals(A, check_finite=False, overwrite_a=True)
+    light = float(np.abs(Bt).sum(axis=1).max()) <= gamma  # every |mu| <= 2
+
+    def companion():
+        A = np.zeros((2 * n, 2 * n), order="F")
+        A[:n, n:] = np.eye(n)
+        A[n:, :n] = -Kt / gamma**2
+        A[n:, n:] = -Bt / gamma
+        return A
+
+    if not vectors:
+        mu = sla.eigvals(companion(), check_finite=False, overwrite_a=True)
         return 1j * gamma * mu, None
-    top, bot = V[:n], V[n:]
-    use_bot = np.abs(mu) > 1
-    X = np.where(use_bot[None, :], bot / np.where(mu == 0, 1, mu)[None, :], top)
+    found = _eig_rows(companion(), n) if light else None
+    if found is not None:
+        mu, X = found
+    else:
+        mu, V = sla.eig(companion(), check_finite=False, overwrite_a=True)
+        top, bot = V[:n], V[n:]
+        use_bot = np.abs(mu) > 1
+        X = np.where(use_bot[None, :], bot / np.where(mu == 0, 1, mu)[None, :], top)
     if diagonal:
         X = X * s[:, None]
     else:
@@ -93,8 +201,12 @@ class DenseSolver(ModeSolver):
 
     name = "dense"
     requests = (All, NearTarget, Window)
+    skips_vectors = True
 
-    def pairs(self, request, *, tol):
-        """All 2n eigenpairs, whatever the request (finalize selects)."""
-        omega, X = dense_modes(self.problem, vectors=True)
+    def pairs(self, request, *, tol, vectors=True):
+        """All 2n eigenpairs, whatever the request (finalize selects).
+
+        With ``vectors=False`` the eigenvalues alone (vectors None).
+        """
+        omega, X = dense_modes(self.problem, vectors=vectors)
         return Pairs(omega, X, "dense", {}, complete=True)

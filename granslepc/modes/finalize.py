@@ -15,6 +15,10 @@ into a :class:`~granslepc.modes.modeset.ModeSet`:
    whose bound ``kappa eta`` misses tol) by Newton steps, then raise
    :class:`AccuracyError` or flag what still misses it.
 
+A strategy that returned eigenvalues alone (``vectors=False``; a complete set)
+skips step 4: the ModeSet's ``backward_error`` and ``condition`` are NaN and its
+provenance says ``"backward_error": NOT_COMPUTED``.
+
 A leaf of :mod:`granslepc.modes`: it imports no strategy.
 """
 
@@ -30,12 +34,17 @@ from .modeset import AXIS_TOL, ModeSet
 from .refine import refine_pairs
 from .zeros import ZERO_TOL, zero_scale, zeros_once
 
-__all__ = ["accepted_error", "as_problem", "to_half", "full_set", "merge_duplicates",
-           "fold", "finalize", "ZERO_TOL"]
+__all__ = ["accepted_error", "NOT_COMPUTED", "as_problem", "to_half", "full_set",
+           "merge_duplicates", "fold", "finalize", "ZERO_TOL"]
 
 log = logging.getLogger(__name__)
 
 _EPS = np.finfo(float).eps
+
+
+#: The provenance's "backward_error" entry of a ModeSet computed without vectors.
+NOT_COMPUTED = ("not computed: eigenvalues alone (vectors=False, a dense or proportional "
+                "strategy); backward_error and condition are NaN")
 
 
 def accepted_error(tol: float) -> float:
@@ -126,7 +135,10 @@ def fold(problem, pairs, tol, half=True):
         axis = np.abs(w.real) <= AXIS_TOL * np.abs(w)
         keep = axis | (w.real > 0)
         omega = np.where(axis, 1j * w.imag, w)[keep]
-        X = X[:, keep]
+        X = None if X is None else X[:, keep]
+    elif X is None:
+        raise ValueError(f"{pairs.method}: eigenvalues without vectors must be a complete set "
+                         "(Pairs.complete), since merging duplicates needs the vectors")
     else:
         if half:
             omega, X = to_half(omega, X)
@@ -159,9 +171,14 @@ def finalize(problem, pairs, request, *, tol, vectors=True, on_inaccurate="raise
     """
     omega, X = fold(problem, pairs, tol, half)
     idx = request.select(omega)
-    omega, X = omega[idx], X[:, idx]
+    omega = omega[idx]
     target_eta = accepted_error(tol)
-    omega, X, eta, kappa = refine_pairs(problem, omega, X, target=target_eta, rtol=tol)
+    if X is None:  # eigenvalues alone (vectors=False): no residual, nothing to refine
+        eta = kappa = np.full(len(omega), np.nan)
+        provenance = {**(provenance or {}), "backward_error": NOT_COMPUTED}
+    else:
+        omega, X, eta, kappa = refine_pairs(problem, omega, X[:, idx], target=target_eta,
+                                            rtol=tol)
     bad = eta > target_eta
     if np.any(bad) and on_inaccurate == "raise":
         worst = int(np.argmax(eta))

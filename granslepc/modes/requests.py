@@ -74,15 +74,17 @@ class Pairs:
     Attributes
     ----------
     omega : (k,) complex ndarray
-    vectors : (n_local, k) complex ndarray
-        Local rows, unit 2-norm columns.
+    vectors : (n_local, k) complex ndarray or None
+        Local rows, unit 2-norm columns (None: eigenvalues alone, a complete set).
     method : str
         "pep:<type>", "dense", "statespace", "determinant", ...
     options : dict
         The solver options used (prefix included).
     complete : bool
-        True when ``omega`` lists every eigenvalue exactly once, both mirror
-        halves (the dense path): folding then needs no merging.
+        True when ``omega`` lists each eigenvalue it holds exactly once: every
+        eigenvalue, both mirror halves (the dense path), or the Re omega >= 0 half
+        of those it holds with the axis modes once (the proportional path). Folding
+        then needs no merging, and ``vectors`` may be None (eigenvalues alone).
     """
 
     omega: np.ndarray

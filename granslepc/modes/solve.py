@@ -14,8 +14,18 @@ Four ways to ask (frequencies in SI rad/s), each a request of
 
 The method is a strategy (:mod:`granslepc.modes.strategy`): "pep"
 (:class:`PEPSolver`), "dense" (:class:`DenseSolver`), "statespace"
-(:class:`StateSpaceSolver`), "determinant" (:class:`DeterminantSolver`), or any
+(:class:`StateSpaceSolver`), "determinant" (:class:`DeterminantSolver`),
+"proportional" (:class:`ProportionalSolver`: ``B = xi K``, the undamped problem
+and the closed-form map, no quadratic problem solved), or any
 :class:`ModeSolver` subclass passed as ``method``.
+
+The "auto" rule, in order (what it chose and why is in ``ModeSet.provenance``,
+``"chosen"``): starting points -> "determinant"; proportional damping
+(``problem.xi`` is not None: declared, detected, or a proportional model) ->
+"proportional" for every other request; n <= DENSE_AUTO_MAX or every mode asked
+-> "dense"; otherwise "pep". With ``vectors=False`` the dense and proportional
+strategies compute eigenvalues alone, and the backward errors are then not
+computed (NaN, said in the provenance).
 
 Every returned pair has backward error ``eta <= max(tol / 100, 64 eps)``
 (:func:`accepted_error`, :mod:`granslepc.modes.refine`). Pairs that miss it, or
@@ -44,6 +54,7 @@ from .determinant import DeterminantSolver
 from .finalize import finalize, fold
 from .modeset import ModeSet
 from .pep import PEPSolver
+from .proportional import ProportionalSolver
 from .requests import All, NearTarget, Pairs, Starts, Window
 from .statespace import StateSpaceSolver
 from .strategy import ModeSolver, supports
@@ -53,7 +64,8 @@ __all__ = ["solve_modes", "METHODS", "DENSE_AUTO_MAX", "DENSE_FALLBACK_MAX"]
 
 #: The built-in strategies by name (``method=``).
 METHODS = MappingProxyType({"pep": PEPSolver, "dense": DenseSolver,
-                            "statespace": StateSpaceSolver, "determinant": DeterminantSolver})
+                            "statespace": StateSpaceSolver, "determinant": DeterminantSolver,
+                            "proportional": ProportionalSolver})
 
 
 def solve_modes(problem, *, nev=None, target=None, window=None, starts=None, method="auto",
@@ -74,9 +86,10 @@ def solve_modes(problem, *, nev=None, target=None, window=None, starts=None, met
         ``(a, b)``, 0 < a < b, rad/s: every mode with ``a <= Re omega <= b``.
     starts : array_like of complex, optional
         Starting frequencies, rad/s: one mode each (``method="determinant"``).
-    method : {"auto", "pep", "dense", "statespace", "determinant"} or ModeSolver subclass
-        "auto": dense for n <= DENSE_AUTO_MAX or when every mode is asked, else
-        PEP; a window whose independent count cannot be resolved (e.g. many
+    method : {"auto", "pep", "dense", "statespace", "determinant", "proportional"} or ModeSolver
+        "auto": proportional when ``B = xi K`` (``problem.xi`` known), else dense for
+        n <= DENSE_AUTO_MAX or when every mode is asked, else PEP (module
+        docstring); a window whose independent count cannot be resolved (e.g. many
         overdamped modes beside its left edge) is then solved densely if
         n <= DENSE_FALLBACK_MAX (with "pep" it raises). An empty window raises
         InputError; when every mode is overdamped and
@@ -86,8 +99,11 @@ def solve_modes(problem, *, nev=None, target=None, window=None, starts=None, met
         Relative tolerance in (0, 1); every pair returned has backward error
         ``<= max(tol/100, 64 eps)``.
     vectors : bool
-        Keep the eigenvectors in the ModeSet (they are always computed, for the
-        backward errors).
+        Keep the eigenvectors in the ModeSet. False: the dense and proportional
+        strategies compute eigenvalues alone (about half the dense work), and
+        ``backward_error`` / ``condition`` are then NaN, the provenance saying
+        ``"backward_error": "not computed ..."``; the other strategies compute the
+        vectors anyway (for the backward errors) and drop them.
     comm : communicator, optional
         Must match the problem's.
     options_prefix : str
@@ -128,14 +144,19 @@ def solve_modes(problem, *, nev=None, target=None, window=None, starts=None, met
     problem = as_problem(problem, comm)
     request = _request(problem, nev, target, window, starts)
     _check_settings(tol, vectors, on_inaccurate, solver_parameters, window_nev, window_count)
-    strategy = _choose(method, problem, request)
-    provenance = {"asked": _plain_args(asked, problem), "chosen": {"strategy": strategy.name}}
+    strategy, reason = _choose(method, problem, request)
+    provenance = {"asked": _plain_args(asked, problem),
+                  "chosen": {"strategy": strategy.name, "rule": reason}}
     done = dict(tol=tol, vectors=vectors, on_inaccurate=on_inaccurate)
+    # eigenvalues alone where the strategy can skip the vectors (dense, proportional)
+    values = {"vectors": False} if not vectors and getattr(strategy, "skips_vectors", False) \
+        else {}
     with strategy(problem, options_prefix=options_prefix,
                   solver_parameters=solver_parameters) as solver:
         if isinstance(request, Window):
             fallback = None
-            if method == "auto" and problem.n <= DENSE_FALLBACK_MAX and strategy is not DenseSolver:
+            if method == "auto" and problem.n <= DENSE_FALLBACK_MAX \
+                    and Window not in strategy.requests:  # a marching strategy
                 chosen = {"strategy": "dense", "fallback_from": strategy.name,
                           "reason": "the window count of the marched pairs was unresolved"}
                 fallback = lambda: solve_window(  # noqa: E731
@@ -145,8 +166,8 @@ def solve_modes(problem, *, nev=None, target=None, window=None, starts=None, met
             return solve_window(solver, problem, request, window_nev=window_nev,
                                 window_count=window_count, fallback=fallback,
                                 provenance=provenance, **done)
-        pairs = _near(solver, problem, request, tol) if isinstance(request, NearTarget) \
-            else solver.pairs(request, tol=tol)
+        pairs = _near(solver, problem, request, tol, values) \
+            if isinstance(request, NearTarget) else solver.pairs(request, tol=tol, **values)
         ms = finalize(problem, pairs, request, provenance=provenance, **done)
     if isinstance(request, NearTarget) and len(ms) < request.nev:
         raise AccuracyError(f"only {len(ms)} distinct modes of the {request.nev} asked near "
@@ -154,16 +175,17 @@ def solve_modes(problem, *, nev=None, target=None, window=None, starts=None, met
     return ms
 
 
-def _near(solver, problem, request, tol) -> Pairs:
+def _near(solver, problem, request, tol, values) -> Pairs:
     """Pairs near the target until ``nev`` distinct ones (after folding) are found."""
     ask = request.nev
     for _ in range(3):
-        found = solver.pairs(NearTarget(request.target, min(ask, 2 * problem.n)), tol=tol)
+        found = solver.pairs(NearTarget(request.target, min(ask, 2 * problem.n)), tol=tol,
+                             **values)
         omega, X = fold(problem, found, tol)
         if len(omega) >= request.nev:
             break
         ask += request.nev
-    return Pairs(omega, X, found.method, found.options)
+    return Pairs(omega, X, found.method, found.options, complete=found.complete)
 
 
 def _request(problem, nev, target, window, starts):
@@ -221,14 +243,25 @@ def _check_settings(tol, vectors, on_inaccurate, solver_parameters, window_nev, 
 
 
 def _choose(method, problem, request):
-    """The strategy class for ``method`` and the request (the "auto" rule)."""
+    """The strategy class for ``method`` and the request, and why (the "auto" rule)."""
     if isinstance(method, type) and issubclass(method, ModeSolver):
-        strategy = method
+        strategy, reason = method, "given"
     elif method == "auto":
-        strategy = (DeterminantSolver if isinstance(request, Starts) else DenseSolver
-                    if problem.n <= DENSE_AUTO_MAX or isinstance(request, All) else PEPSolver)
+        if isinstance(request, Starts):
+            strategy, reason = DeterminantSolver, "starting points: Newton on det H"
+        elif problem.xi is not None:
+            strategy, reason = ProportionalSolver, (
+                f"B = xi K (xi = {problem.xi:.6g} problem units): the undamped problem "
+                "and the closed-form roots, no quadratic problem")
+        elif isinstance(request, All):
+            strategy, reason = DenseSolver, "every mode asked: LAPACK"
+        elif problem.n <= DENSE_AUTO_MAX:
+            strategy, reason = DenseSolver, f"n = {problem.n} <= {DENSE_AUTO_MAX}: LAPACK"
+        else:
+            strategy, reason = PEPSolver, (f"n = {problem.n} > {DENSE_AUTO_MAX}: SLEPc PEP, "
+                                           "shift-and-invert")
     elif isinstance(method, str) and method in METHODS:
-        strategy = METHODS[method]
+        strategy, reason = METHODS[method], "given"
     else:
         raise InputError(f"method must be 'auto', {', '.join(map(repr, METHODS))} or a "
                          f"ModeSolver subclass, not {method!r}")
@@ -238,7 +271,7 @@ def _choose(method, problem, request):
                          f"requests (it takes {needs}): "
                          + ("method='pep' needs nev and target, or a window"
                             if strategy is PEPSolver else "change the method or the request"))
-    return strategy
+    return strategy, reason
 
 
 def _plain_args(asked, problem):

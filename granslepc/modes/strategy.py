@@ -16,6 +16,11 @@ folds, merges, refines and checks its pairs like those of the built-in
 strategies; a strategy that handles :class:`NearTarget` also serves windows
 (shifts marched across them, with the independent count). Nothing else needs
 editing.
+
+A strategy that can return eigenvalues alone sets ``skips_vectors = True`` and
+accepts ``pairs(request, tol=, vectors=False)``, returning a complete set
+(``Pairs.complete``) with ``vectors=None``; ``solve_modes(..., vectors=False)``
+then asks it for that (the backward errors are not computed).
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ class ModeSolver:
 
     name = ""
     requests = ()
+    skips_vectors = False
 
     def __init__(self, problem, *, options_prefix="gs_modes_", solver_parameters=None):
         self.problem = problem

@@ -82,41 +82,10 @@ def undamped_modes(problem, *, nev, target, tol=1e-10, options_prefix="gs_modes_
 
 def _solve_gep(problem, manager, nev, t, tol, nM, nK):
     """Converged (omega_0, M-orthonormal X_local, trusted omega-radius about t). Collective."""
-    eps = SLEPc.EPS().create(problem.comm)
-    try:
-        eps.setOptionsPrefix(manager.prefix)
-        eps.setOperators(problem.K, problem.M)
-        eps.setProblemType(SLEPc.EPS.ProblemType.GHEP)
-        # a shift exactly on a zero mode (t = 0 with rattlers) would make K - s M
-        # singular: keep it a hair away
-        s = t * t if t > 0 else -1e-8 * (nK / nM if nK > 0 else 1.0)
-        targeted_eps(eps, nev=nev, ncv_max=problem.n, tol=tol, target=s)
-        with manager.inserted_options(check=True):
-            eps.setFromOptions()
-            try:
-                eps.setUp()
-            except PETSc.Error as exc:
-                raise setup_error(
-                    exc, f"the factorization of K - omega^2 M at the target "
-                    f"{t * problem.frequency_unit:.6g} rad/s failed: the target is "
-                    "(numerically) an undamped frequency; move it slightly",
-                    manager.prefix) from None
-            eps.solve()
-        nconv = eps.getConverged()
-        if nconv < nev:
-            raise ConvergenceError(
-                f"undamped EPS converged {nconv} of {nev} pairs near "
-                f"{t * problem.frequency_unit:.6g} rad/s; raise "
-                f"-{manager.prefix}eps_max_it or -{manager.prefix}eps_ncv")
-        r0, r1 = problem.ownership_range
-        X = np.empty((r1 - r0, nconv), complex)
-        xr = problem.M.createVecRight()
-        for i in range(nconv):
-            eps.getEigenpair(i, xr)
-            X[:, i] = xr.getArray()
-        xr.destroy()
-    finally:
-        eps.destroy()
+    # a shift exactly on a zero mode (t = 0 with rattlers) would make K - s M
+    # singular: keep it a hair away
+    s = t * t if t > 0 else -1e-8 * (nK / nM if nK > 0 else 1.0)
+    _, X = gep_pairs(problem, manager, nev, s, tol)
     # Rayleigh-Ritz in the converged space: M-orthonormal vectors (SLEPc returns
     # unit 2-norm ones), multiple eigenvalues included
     mpi = problem.comm.tompi4py()
@@ -132,6 +101,60 @@ def _solve_gep(problem, manager, nev, t, tol, nM, nK):
     upper = np.sqrt(t * t + r2) - t
     trusted = upper if r2 >= t * t else min(t - np.sqrt(t * t - r2), upper)
     return np.sqrt(np.clip(w2, 0.0, None)), X @ C, trusted
+
+
+def gep_pairs(problem, manager, nev, shift, tol, *, purify=True):
+    """The converged pairs of ``K x = w2 M x`` nearest ``shift`` (problem units, omega_0^2).
+
+    SLEPc EPS, GHEP, Krylov-Schur with shift-and-invert by MUMPS
+    (:func:`~granslepc.modes._slepc.targeted_eps`), options under ``manager.prefix``.
+    ``purify=False`` skips SLEPc's extra solve per eigenvector (M is definite here).
+
+    Returns
+    -------
+    w2 : (nconv,) float
+        SLEPc's eigenvalues, ordered as it returned them.
+    X_local : (n_local, nconv) complex
+        Local rows of the vectors (unit 2-norm).
+
+    Raises InputError if ``K - shift M`` cannot be factored (the shift is an
+    eigenvalue), ConvergenceError if fewer than nev pairs converged. Collective.
+    """
+    fu2 = problem.frequency_unit ** 2
+    eps = SLEPc.EPS().create(problem.comm)
+    try:
+        eps.setOptionsPrefix(manager.prefix)
+        eps.setOperators(problem.K, problem.M)
+        eps.setProblemType(SLEPc.EPS.ProblemType.GHEP)
+        targeted_eps(eps, nev=nev, ncv_max=problem.n, tol=tol, target=shift)
+        eps.setPurify(purify)
+        with manager.inserted_options(check=True):
+            eps.setFromOptions()
+            try:
+                eps.setUp()
+            except PETSc.Error as exc:
+                raise setup_error(
+                    exc, f"the factorization of K - omega^2 M at omega^2 = "
+                    f"{shift * fu2:.6g} (rad/s)^2 failed: the target is (numerically) an "
+                    "undamped frequency; move it slightly", manager.prefix) from None
+            eps.solve()
+        nconv = eps.getConverged()
+        if nconv < nev:
+            raise ConvergenceError(
+                f"undamped EPS converged {nconv} of {nev} pairs near omega^2 = "
+                f"{shift * fu2:.6g} (rad/s)^2; raise -{manager.prefix}eps_max_it or "
+                f"-{manager.prefix}eps_ncv")
+        r0, r1 = problem.ownership_range
+        X = np.empty((r1 - r0, nconv), complex)
+        w2 = np.empty(nconv)
+        xr = problem.M.createVecRight()
+        for i in range(nconv):
+            w2[i] = eps.getEigenpair(i, xr).real
+            X[:, i] = xr.getArray()
+        xr.destroy()
+    finally:
+        eps.destroy()
+    return w2, X
 
 
 def _gram(A, Xm, X_local, mpi):

@@ -190,7 +190,9 @@ def solve_window(solver, problem, window: Window, *, tol, vectors, on_inaccurate
     where = f"window [{window.a * fu:.6g}, {window.b * fu:.6g}] rad/s"
     done = dict(tol=tol, vectors=vectors, on_inaccurate=on_inaccurate, provenance=provenance)
     if Window in type(solver).requests:
-        pairs = solver.pairs(window, tol=tol)
+        values = {"vectors": False} if not vectors and getattr(solver, "skips_vectors", False) \
+            else {}
+        pairs = solver.pairs(window, tol=tol, **values)
         ms = check(finalize(problem, pairs, window, **done), pairs.omega)
         if ms.count is not None and not ms.count.agrees():
             said = ("could not be resolved; move the window ends slightly"

@@ -41,7 +41,8 @@ def zero_scale(problem) -> float:
 def zeros_once(problem, omega, X):
     """``(omega, X)`` with the zero cluster replaced by one exact zero per null vector of K.
 
-    Problem units; X local rows. Collective on problem.comm.
+    Problem units; X local rows, or None (eigenvalues alone: the null vectors are
+    still found, to count the zero modes, and then dropped). Collective on problem.comm.
     """
     omega = np.asarray(omega, complex)
     limit = ZERO_TOL * zero_scale(problem)
@@ -54,5 +55,5 @@ def zeros_once(problem, omega, X):
     Z = np.asarray(Z)[:, null]
     norms = np.sqrt(problem.comm.tompi4py().allreduce(np.sum(np.abs(Z) ** 2, axis=0)))
     Z = Z / norms[None, :]
-    return (np.concatenate([np.zeros(Z.shape[1], complex), omega[~zero]]),
-            np.hstack([Z, X[:, ~zero]]))
+    omega = np.concatenate([np.zeros(Z.shape[1], complex), omega[~zero]])
+    return omega, None if X is None else np.hstack([Z, X[:, ~zero]])
