@@ -56,7 +56,8 @@ FUNCTIONS = {"modes": ("granslepc.modes", "solve_modes"),
              "effective_mass": ("granslepc", "effective_mass"),
              "shake": ("granslepc", "shake")}
 _SYSTEM_KEYS = {"packing", "friction", "damping_model", "rattlers"}
-_SOLVE_KEYS = {"method", "nev", "target", "window", "tol", "vectors", "solver_parameters"}
+_SOLVE_KEYS = {"method", "nev", "target", "window", "tol", "vectors", "errors",
+               "solver_parameters"}
 
 
 def missing(job: dict) -> list:
@@ -521,8 +522,10 @@ def paper_job(data_dir, quick: bool = False) -> dict:
         {"kind": "modes", "system": "N14", "xi": PAPER_XI["fig4"], "solve": {"method": "dense"}},
         {"kind": "trajectories", "system": "N14", "xi": trace_xi, "start": start14,
          "block": 1},
+        # Fig. 4 plots eigenvalues: computed alone (errors=False), a quarter of the work
+        # of the 4800 x 4800 dgeev with vectors; the solvers' accuracy is what the tests check
         {"kind": "modes", "system": "N400", "xi": PAPER_XI["fig4"],
-         "solve": {"method": "dense"}},
+         "solve": {"method": "dense", "errors": False}},
         {"kind": "trajectories", "system": "N400", "xi": trace_xi, "start": start400,
          "block": 1},
         {"kind": "effective_mass", "system": "N400", "spectrum": "modal-0.06ms",

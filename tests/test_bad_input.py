@@ -233,6 +233,12 @@ API = [
         solve_modes(problem, nev=True, target=3e4), InputError, r"nev"),
     Bad("solve_modes: vectors a word", lambda files, out, problem:
         solve_modes(problem, method="dense", vectors="no"), InputError, r"vectors"),
+    Bad("solve_modes: errors a word", lambda files, out, problem:
+        solve_modes(problem, method="dense", vectors=False, errors="no"), InputError,
+        r"errors"),
+    Bad("solve_modes: errors=False with the vectors kept", lambda files, out, problem:
+        solve_modes(problem, method="dense", errors=False), InputError,
+        r"errors=False needs vectors=False"),
     Bad("solve_modes: solver_parameters a list", lambda files, out, problem:
         solve_modes(problem, nev=2, target=3e4, method="pep", solver_parameters=[1, 2]),
         InputError, r"solver_parameters"),

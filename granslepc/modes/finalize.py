@@ -15,7 +15,7 @@ into a :class:`~granslepc.modes.modeset.ModeSet`:
    whose bound ``kappa eta`` misses tol) by Newton steps, then raise
    :class:`AccuracyError` or flag what still misses it.
 
-A strategy that returned eigenvalues alone (``vectors=False``; a complete set)
+A strategy that returned eigenvalues alone (``errors=False``; a complete set)
 skips step 4: the ModeSet's ``backward_error`` and ``condition`` are NaN and its
 provenance says ``"backward_error": NOT_COMPUTED``.
 
@@ -43,7 +43,7 @@ _EPS = np.finfo(float).eps
 
 
 #: The provenance's "backward_error" entry of a ModeSet computed without vectors.
-NOT_COMPUTED = ("not computed: eigenvalues alone (vectors=False, a dense or proportional "
+NOT_COMPUTED = ("not computed: eigenvalues alone (errors=False, a dense or proportional "
                 "strategy); backward_error and condition are NaN")
 
 

@@ -23,9 +23,9 @@ The "auto" rule, in order (what it chose and why is in ``ModeSet.provenance``,
 ``"chosen"``): starting points -> "determinant"; proportional damping
 (``problem.xi`` is not None: declared, detected, or a proportional model) ->
 "proportional" for every other request; n <= DENSE_AUTO_MAX or every mode asked
--> "dense"; otherwise "pep". With ``vectors=False`` the dense and proportional
-strategies compute eigenvalues alone, and the backward errors are then not
-computed (NaN, said in the provenance).
+-> "dense"; otherwise "pep". With ``errors=False`` (and ``vectors=False``) the
+dense and proportional strategies compute eigenvalues alone, and the backward
+errors are then not computed (NaN, said in the provenance).
 
 Every returned pair has backward error ``eta <= max(tol / 100, 64 eps)``
 (:func:`accepted_error`, :mod:`granslepc.modes.refine`). Pairs that miss it, or
@@ -69,7 +69,7 @@ METHODS = MappingProxyType({"pep": PEPSolver, "dense": DenseSolver,
 
 
 def solve_modes(problem, *, nev=None, target=None, window=None, starts=None, method="auto",
-                tol=1e-10, vectors=True, comm=None, options_prefix="gs_modes_",
+                tol=1e-10, vectors=True, errors=True, comm=None, options_prefix="gs_modes_",
                 solver_parameters=None, on_inaccurate="raise", window_nev=40,
                 window_count="auto") -> ModeSet:
     """Complex normal modes of ``(omega^2 M + i omega B - K) x = 0``.
@@ -99,11 +99,15 @@ def solve_modes(problem, *, nev=None, target=None, window=None, starts=None, met
         Relative tolerance in (0, 1); every pair returned has backward error
         ``<= max(tol/100, 64 eps)``.
     vectors : bool
-        Keep the eigenvectors in the ModeSet. False: the dense and proportional
-        strategies compute eigenvalues alone (about half the dense work), and
-        ``backward_error`` / ``condition`` are then NaN, the provenance saying
-        ``"backward_error": "not computed ..."``; the other strategies compute the
-        vectors anyway (for the backward errors) and drop them.
+        Keep the eigenvectors in the ModeSet (they are computed for the backward
+        errors in any case, unless ``errors=False``).
+    errors : bool
+        Compute every pair's backward error and condition number (the default;
+        the contract above). False, with ``vectors=False``: the dense and
+        proportional strategies compute eigenvalues alone (a fraction of the
+        dense work), ``backward_error`` / ``condition`` are NaN and the
+        provenance says ``"backward_error": "not computed ..."``; other
+        strategies compute the vectors anyway and keep the errors.
     comm : communicator, optional
         Must match the problem's.
     options_prefix : str
@@ -136,21 +140,22 @@ def solve_modes(problem, *, nev=None, target=None, window=None, starts=None, met
     Collective on the problem's communicator.
     """
     asked = dict(nev=nev, target=target, window=window, starts=starts, method=method, tol=tol,
-                 vectors=vectors, options_prefix=options_prefix, on_inaccurate=on_inaccurate,
-                 solver_parameters=solver_parameters, window_nev=window_nev,
-                 window_count=window_count)
+                 vectors=vectors, errors=errors, options_prefix=options_prefix,
+                 on_inaccurate=on_inaccurate, solver_parameters=solver_parameters,
+                 window_nev=window_nev, window_count=window_count)
     check_agree(getattr(problem, "comm", None) if comm is None else comm, "solve_modes",
                 **asked)
     problem = as_problem(problem, comm)
     request = _request(problem, nev, target, window, starts)
-    _check_settings(tol, vectors, on_inaccurate, solver_parameters, window_nev, window_count)
+    _check_settings(tol, vectors, errors, on_inaccurate, solver_parameters, window_nev,
+                    window_count)
     strategy, reason = _choose(method, problem, request)
     provenance = {"asked": _plain_args(asked, problem),
                   "chosen": {"strategy": strategy.name, "rule": reason}}
     done = dict(tol=tol, vectors=vectors, on_inaccurate=on_inaccurate)
     # eigenvalues alone where the strategy can skip the vectors (dense, proportional)
-    values = {"vectors": False} if not vectors and getattr(strategy, "skips_vectors", False) \
-        else {}
+    values = {"vectors": False} \
+        if not vectors and not errors and getattr(strategy, "skips_vectors", False) else {}
     with strategy(problem, options_prefix=options_prefix,
                   solver_parameters=solver_parameters) as solver:
         if isinstance(request, Window):
@@ -223,10 +228,15 @@ def _request(problem, nev, target, window, starts):
     return All()
 
 
-def _check_settings(tol, vectors, on_inaccurate, solver_parameters, window_nev, window_count):
+def _check_settings(tol, vectors, errors, on_inaccurate, solver_parameters, window_nev,
+                    window_count):
     """InputError naming the first bad setting."""
     tolerance(tol)
     flag("vectors", vectors)
+    flag("errors", errors)
+    if vectors and not errors:
+        raise InputError("errors=False needs vectors=False: eigenvectors give the "
+                         "backward errors at no extra cost")
     choice("on_inaccurate", on_inaccurate, ("raise", "flag"))
     if solver_parameters is not None and not isinstance(solver_parameters, dict):
         raise InputError(f"solver_parameters must be a dict of PETSc options, got "

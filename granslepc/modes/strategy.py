@@ -19,8 +19,8 @@ editing.
 
 A strategy that can return eigenvalues alone sets ``skips_vectors = True`` and
 accepts ``pairs(request, tol=, vectors=False)``, returning a complete set
-(``Pairs.complete``) with ``vectors=None``; ``solve_modes(..., vectors=False)``
-then asks it for that (the backward errors are not computed).
+(``Pairs.complete``) with ``vectors=None``; ``solve_modes(..., vectors=False,
+errors=False)`` then asks it for that (the backward errors are not computed).
 """
 
 from __future__ import annotations

@@ -176,7 +176,7 @@ def test_auto_picks_the_shortcut_and_says_so(shipped):
 def test_eigenvalues_alone_say_that_no_backward_error_was_computed(shipped, damping):
     p = shipped.problem(14, "stick", damping, 2e-7)
     full = solve_modes(p)
-    alone = solve_modes(p, vectors=False)
+    alone = solve_modes(p, vectors=False, errors=False)
     assert alone.vectors is None and len(alone) == len(full)
     assert np.all(np.isnan(alone.backward_error)) and np.all(np.isnan(alone.condition))
     assert "not computed" in json.loads(alone.provenance)["backward_error"]
@@ -227,3 +227,12 @@ def test_sparse_route_under_mpi(sparse, comm):
     assert all(np.array_equal(every[0], w) for w in every)
     win = solve_modes(p, window=(1.0, 2.0))
     assert len(win) == np.sum((exact.real >= 1.0) & (exact.real <= 2.0))
+
+
+def test_without_vectors_the_backward_errors_are_still_computed(shipped):
+    """vectors=False drops the vectors, not the accuracy check: errors=True is the default."""
+    p = shipped.problem(14, "stick", "contact", 2e-7)
+    ms = solve_modes(p, method="dense", vectors=False)
+    assert ms.vectors is None
+    assert np.all(np.isfinite(ms.backward_error))
+    assert ms.backward_error.max() <= accepted_error(ms.tol)
