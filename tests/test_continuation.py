@@ -441,3 +441,31 @@ def test_a_branch_lost_before_xi_c_is_an_error(monkeypatch):
     _fail_walks_after(monkeypatch, "main", xi[2] / model.time_unit)
     with pytest.raises(ConvergenceError, match="made to fail"):
         trace_modes(model, xi, start=[w0[0]], method="dense")
+
+
+def test_a_branch_lost_in_the_step_that_passes_xi_c_keeps_xi_c(monkeypatch):
+    """The step that passes xi_c may meet a second exceptional point before the grid
+    point: the branch ends there, but xi_c (already located) and the partner are kept."""
+    from granslepc.continuation import tracer as tracer_module
+    from granslepc.errors import ContinuationWarning, ConvergenceError
+
+    model = _model(14, "slip", "contact")
+    w0, _ = _undamped(14, "slip")
+    xi = np.linspace(0.0, 3 * 2 / w0[0], 13)
+    ref = trace_modes(model, xi, start=[w0[0]], method="dense")
+    walk = tracer_module.ModeTracer._walk
+
+    def failing(self, w, g):
+        pair, ep = walk(self, w, g)
+        if w.slot == "main" and ep is not None:
+            raise ConvergenceError("a second exceptional point (made to fail by the test)")
+        return pair, ep
+
+    monkeypatch.setattr(tracer_module.ModeTracer, "_walk", failing)
+    with pytest.warns(ContinuationWarning, match="traced branch past xi_c ends"):
+        tr = trace_modes(model, xi, start=[w0[0]], method="dense")
+    i = int(np.argmax(xi >= ref.xi_c[0]))  # the grid point whose step passed xi_c
+    assert tr.xi_c[0] == ref.xi_c[0] and tr.omega_c[0] == ref.omega_c[0]
+    np.testing.assert_array_equal(tr.omega[:i], ref.omega[:i])
+    assert np.isfinite(ref.omega[i:]).all() and np.isnan(tr.omega[i:]).all()
+    np.testing.assert_array_equal(tr.partner, ref.partner)

@@ -298,6 +298,7 @@ class _Walker:
     ep: _EP | None = None  # located ahead, not yet passed
     tries: int = 0
     slot: str = "main"  # the family's factorization slot this branch works with
+    passed: _EP | None = None  # the first exceptional point it went through (to the axis)
 
     def value(self, pt=None) -> complex:
         """The eigenvalue this branch stands for at pt (default its current point)."""
@@ -957,6 +958,8 @@ class ModeTracer:
                     return w.pt, reached
                 if ep.orientation > 0 and reached is None:
                     reached = ep
+                    if w.passed is None:
+                        w.passed = ep
                 if abs(g - ep.xi) <= snap:  # on it: the double eigenvalue
                     return self._evaluate(g, ep.x.astype(complex), ep.omega, axis=True,
                                           fixed=True), reached
@@ -1026,9 +1029,12 @@ class ModeTracer:
                 try:
                     pair, ep = self._walk(main, g)
                 except ConvergenceError as exc:
-                    if partner is None:
+                    if main.passed is None:
                         raise  # before xi_c: the mode itself is lost
                     going["branch"] = self._ended(omega0, "branch", g, exc)
+                    if partner is None:  # lost in the same step that passed xi_c
+                        res.xi_c, res.omega_c = main.passed.xi, main.passed.omega
+                        partner = _Walker("complex", -1, None, ep=main.passed, slot="partner")
                 else:
                     res.omega[i], res.eta[i] = main.value(pair), pair.eta
                     if ep is not None and partner is None:
