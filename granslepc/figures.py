@@ -327,13 +327,15 @@ def figure_residues(cat, system=None, xi=FIG5_XI):
     ax.scatter(w.real, w.imag, s=np.maximum(area, 1.0), facecolors="none",
                edgecolors="tab:blue", linewidths=0.8, label="modes (area ~ |residue| in M~)")
     x = d["xi"]
-    re = np.linspace(0, 1.1 * max(w.real[big].max(), 1e-12), 300)
+    # frame the underdamped modes (off the imaginary axis), as the paper does: those with
+    # a visible residue, else all of them (a pack whose few underdamped modes barely
+    # show in M~); overdamped ones far down the axis are left out and counted in a note
+    off_axis = np.abs(poles.real) > 1e-6 * np.abs(poles)
+    under = big & off_axis if (big & off_axis).any() else off_axis
+    framed = poles[under] if under.any() else poles[big]
+    re = np.linspace(0, 1.1 * max(framed.real.max() / KRAD, 1e-12), 300)
     ax.plot(re, -(x / 2) * (re * KRAD) ** 2 / KRAD, "k--", lw=1,
             label=r"Im $\omega$ = $-(\xi/2)$ Re $\omega^2$")
-    # frame the underdamped modes (off the imaginary axis), as the paper does; overdamped
-    # ones far down the axis are left outside the frame and counted in a note
-    under = big & (np.abs(poles.real) > 1e-6 * np.abs(poles))
-    framed = poles[under] if under.any() else poles[big]
     _complex_axes(ax, framed)
     lo = 1.08 * min(framed.imag.min(), -1e-12) / KRAD
     hidden = int(np.sum(w.imag < lo))
