@@ -488,7 +488,8 @@ def paper_job(data_dir, quick: bool = False) -> dict:
     N = 400 the 2400 of its Fig. 4. N = 14: all modes at four xi (dense) and all
     84 modes traced in xi (Fig. 3). N = 400: all modes at the four xi of Fig. 4;
     traced, the three modes nearest the paper's traced frequencies (Fig. 4) and
-    four more spread over the spectrum (with N = 14's 84, the points of Fig. 7);
+    the two nearest 6e4 and 2e5 rad/s (with N = 14's 84, the points of Fig. 7;
+    the higher modes of N = 400 lie in a crowd and take a minute each);
     frequency-domain spectra (Figs. 2, 6), the modal spectrum at 0.06 ms (Fig. 5)
     and DEM shaking at 0.08 and 0.8 ms (Fig. 2) at three frequencies from 1e4
     rad/s up (below that a run must wait for transients decaying at ~ xi omega^2
@@ -511,7 +512,7 @@ def paper_job(data_dir, quick: bool = False) -> dict:
     if quick:
         start14 = start14[::28]
     # the traced N = 400 modes: the undamped modes nearest the paper's three and a spread
-    targets = PAPER_TRACED + ([] if quick else [float(w) for w in np.geomspace(6e4, 4e5, 4)])
+    targets = PAPER_TRACED + ([] if quick else [6e4, 2e5])
     start400 = nearest_undamped(build_model(read_packing(n400), {"packing": n400, **system}),
                                 targets)
     # the paper's band (to 3e4 rad/s) and on to 2e5, where this packing's lowest modes are
