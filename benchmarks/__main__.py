@@ -1,0 +1,65 @@
+"""``python -m benchmarks [--quick] [--parts ...] [--out DIR]``: run the suite, write the
+figures (CSV, results.json) and report.md with its plots.
+
+The full run writes ``benchmarks/results/`` (committed: the report of a real run, with
+the machine's state in it); ``--quick`` (the CI smoke run) writes
+``benchmarks/results/quick/`` (not committed). Exit status 1 when a part failed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+import traceback
+from pathlib import Path
+
+from . import harness, report
+
+PARTS = ["peers", "shortcuts", "pareto", "scaling", "scale", "legacy"]
+QUICK_PARTS = ["peers", "shortcuts", "pareto", "scaling"]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__)
+    ap.add_argument("--quick", action="store_true", help="the smoke run (N = 14, small "
+                    "scaling points; under 3 minutes)")
+    ap.add_argument("--parts", nargs="+", choices=PARTS, help="run only these parts")
+    ap.add_argument("--out", type=Path, help="output directory (default benchmarks/results "
+                    "or benchmarks/results/quick)")
+    args = ap.parse_args(argv)
+    out = args.out or harness.ROOT / "benchmarks" / "results" / ("quick" if args.quick else "")
+    parts = args.parts or (QUICK_PARTS if args.quick else PARTS)
+    results = {"command": "python -m benchmarks " + " ".join(argv if argv is not None
+                                                              else sys.argv[1:]),
+               "quick": args.quick, "machine": harness.machine(), "parts": {}}
+    start = time.perf_counter()
+    failed = False
+    for name in parts:
+        mod = importlib.import_module(f"benchmarks.{name}")
+        ctx = harness.Context(quick=args.quick, part=name)
+        ctx.results = results
+        print(f"== {name} (load {harness.load():.2f})", flush=True)
+        body = {"doc": (mod.__doc__ or "").strip(), "load": [harness.load()]}
+        t = time.perf_counter()
+        try:
+            mod.run(ctx)
+        except Exception as exc:  # a failed part is reported, the others still run
+            failed = True
+            body["error"] = f"{type(exc).__name__}: {exc}"
+            traceback.print_exc()
+        body.update(seconds=time.perf_counter() - t, lines=ctx.lines,
+                    text=getattr(ctx, "text", ""),
+                    figures={k: vars(f) for k, f in ctx.figures.items()})
+        body["load"].append(harness.load())
+        results["parts"][name] = body
+        results["seconds"] = time.perf_counter() - start
+        harness.write(results, out)  # after every part: an interrupted run keeps its figures
+    report.write(results, out)
+    print(f"wrote {out / 'report.md'} ({results['seconds']:.0f} s)")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,75 @@
+"""Time and peak memory against the number of dofs, serially and under ``mpiexec -n 2``.
+
+Each point is one worker process (:mod:`benchmarks.worker`) on a synthetic frictional
+packing (``synthetic_packing(grains, seed=1)``, contact damping xi = 2e-7 s), so its
+peak resident memory per rank (VmHWM, imports included) is its own. Tasks: assembly of
+the linear model; one MUMPS LU of P(sigma) (the operator of every shift-and-invert
+solve; its factor's size); the 20 modes nearest a target (PEP); the ~20 modes of a
+window under proportional damping (the shortcut; the window's independent count is
+not scaled: at contact damping its contour count took over 10 minutes at 1000 grains
+here); one mode traced over 20 values of xi; the effective mass at 20 frequencies
+(direct solves; the time per frequency is what scales). The exponent p of
+``time = c dof^p`` is fitted in log-log per task and rank count, and that of the peak
+memory above the import baseline.
+"""
+
+from __future__ import annotations
+
+from .harness import fit_exponent, worker
+
+FULL = {"assembly": [1000, 3000, 10000, 30000, 100000], "lu": [1000, 3000, 10000, 30000],
+        "near": [1000, 3000, 10000, 30000], "window": [1000, 3000, 10000, 30000],
+        "trace": [1000, 3000, 10000], "meff": [1000, 3000, 10000]}
+QUICK = {"assembly": [300, 1000], "near": [300, 1000]}
+EXTRA = {"window": {"modes": 20, "damping": "proportional"}, "near": {"modes": 20},
+         "trace": {"xi_points": 20}, "meff": {"frequencies": 20}}
+
+
+def run(ctx):
+    sizes = QUICK if ctx.quick else FULL
+    fig = "scaling"
+    ctx.figure(fig, title="time and peak memory per rank against dof (synthetic frictional "
+               "packings, contact damping)",
+               plot={"x": "dof", "y": "seconds", "series": "series", "logx": True,
+                     "logy": True, "kind": "scaling", "y2": "peak_mib_per_rank"})
+    for task, grains in sizes.items():
+        for ranks in (1, 2):
+            xs, ts, ms = [], [], []
+            for g in grains:
+                out = worker(task, ranks=ranks, timeout=600 if ctx.quick else 3600,
+                             grains=g, **EXTRA.get(task, {}))
+                if "error" in out:
+                    ctx.row(fig, series=f"{task}, {ranks} rank(s)", task=task, ranks=ranks,
+                            grains=g, dof=None, seconds=None, peak_mib_per_rank=None,
+                            failed=str(out["error"])[:200])
+                    continue
+                stage = out["stages"].get(task)
+                if stage is None:
+                    ctx.row(fig, series=f"{task}, {ranks} rank(s)", task=task, ranks=ranks,
+                            grains=g, dof=out.get("dof"), seconds=None,
+                            peak_mib_per_rank=None, failed=str(out.get(task))[:200])
+                    continue
+                sec = stage["seconds"]
+                if task == "meff":
+                    sec = sec / EXTRA["meff"]["frequencies"]
+                peak = max(stage["peak_mib"])
+                ctx.row(fig, series=f"{task}, {ranks} rank(s)", task=task, ranks=ranks,
+                        grains=g, dof=out["dof"], seconds=sec, peak_mib_per_rank=peak,
+                        baseline_mib=max(out["baseline_peak_mib"]),
+                        detail=_detail(out, task))
+                xs.append(out["dof"])
+                ts.append(sec)
+                ms.append(peak - max(out["baseline_peak_mib"]))
+            p_t, _ = fit_exponent(xs, ts)
+            p_m, _ = fit_exponent(xs, ms)
+            ctx.row("exponents", task=task, ranks=ranks, time_exponent=p_t,
+                    memory_exponent=p_m, points=len(xs),
+                    per="frequency" if task == "meff" else "run")
+    ctx.figure("exponents", title="fitted exponents p of time ~ dof^p and (peak - baseline) "
+               "memory ~ dof^p")
+
+
+def _detail(out, task):
+    d = out.get(task)
+    return "" if not isinstance(d, dict) else ", ".join(f"{k}={v}" for k, v in d.items()
+                                                         if k != "rad_s")

@@ -1,0 +1,144 @@
+"""The saving of each shortcut granslepc takes when a scene allows it, measured.
+
+Each row times the same request twice on the same matrices: by the shortcut and by the
+route it replaces, with what ``method="auto"`` chose (from ``ModeSet.provenance``).
+Full run on the shipped N = 400 packing (quick: N = 14):
+
+1. proportional damping B = xi K (xi = 2e-7 s): every mode (frictionless) by the
+   undamped eigh against the quadratic problem solved densely; the 50 modes nearest a
+   target (frictional) by the undamped EPS against the PEP, error against the exact roots
+   (omega_0 from scipy's eigh); a window against the marched PEP;
+2. eigenvalues alone (``vectors=False``) against eigenpairs: the dense path (contact
+   damping) and the proportional one;
+3. a window or nev modes instead of every mode (contact damping, frictionless);
+4. frictionless (3 dof per grain) instead of frictional (6): the same 50-mode request;
+5. a trajectory under proportional damping (one mode over 20 values of xi): the closed
+   form against the continuation (when ``granslepc.continuation`` is on this commit).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from . import cases
+from .harness import best_of
+
+
+def _chosen(ms):
+    try:
+        c = json.loads(ms.provenance)["chosen"]
+        return c["strategy"]
+    except (AttributeError, KeyError, ValueError):
+        return ""
+
+
+def _err(ms, exact):
+    return float(cases.rel_errors(ms.omega_reduced, exact).max())
+
+
+def run(ctx):
+    from granslepc.modes import solve_modes
+    N = "N14" if ctx.quick else "N400"
+    nev = 10 if ctx.quick else 50
+    repeat = 3
+    fig = "shortcuts"
+    ctx.figure(fig, title=f"the saving of each shortcut ({N}): shortcut against the route it "
+               "replaces, same request, same matrices")
+
+    def pair(label, fast, slow, exact=None, note=""):
+        t_fast, a = best_of(fast, repeat)
+        t_slow, b = best_of(slow, repeat)
+        row = dict(shortcut=label, seconds=t_fast, replaced_seconds=t_slow,
+                   speedup=t_slow / t_fast, auto_chose=_chosen(a), method=a.method,
+                   replaced_method=b.method, max_eta=_max(a.backward_error),
+                   replaced_max_eta=_max(b.backward_error), note=note)
+        if exact is not None:
+            row.update(max_error=_err(a, exact), replaced_max_error=_err(b, exact))
+        ctx.row(fig, **row)
+        return row
+
+    # 1. proportional damping
+    _, p_slip = cases.case(N, "slip", "proportional")
+    _ = p_slip.norms
+    exact = cases.exact_all(p_slip)
+    pair("proportional: every mode (eigh of K, M vs dense QEP)",
+         lambda: solve_modes(p_slip), lambda: solve_modes(p_slip, method="dense"), exact,
+         "frictionless")
+    _, p_stick = cases.case(N, "stick", "proportional")
+    _ = p_stick.norms
+    t = cases.cloud_target(p_stick)
+    fu = p_stick.frequency_unit
+    exact = cases.exact_near(p_stick, t, nev)
+    r = pair(f"proportional: {nev} modes near a target (undamped EPS vs PEP)",
+             lambda: solve_modes(p_stick, nev=nev, target=t * fu),
+             lambda: solve_modes(p_stick, nev=nev, target=t * fu, method="pep"), exact,
+             "frictional")
+    ctx.say(f"proportional shortcut, {nev} modes of {N} frictional: {r['seconds']:.3f} s vs PEP "
+            f"{r['replaced_seconds']:.3f} s ({r['speedup']:.1f}x), error against the exact "
+            f"roots {r['max_error']:.1e} (PEP {r['replaced_max_error']:.1e})")
+    near = np.sort(exact.real[np.argsort(np.abs(exact - t))[:nev]])
+    a, b = 0.5 * (near[1] + near[2]) * fu, 0.5 * (near[-3] + near[-2]) * fu
+    pair("proportional: a window (undamped EPS vs marched PEP)",
+         lambda: solve_modes(p_stick, window=(a, b)),
+         lambda: solve_modes(p_stick, window=(a, b), method="pep"), None, "frictional")
+
+    # 2. eigenvalues alone
+    _, c_slip = cases.case(N, "slip", "contact")
+    _ = c_slip.norms
+    pair("eigenvalues alone: dense, contact damping",
+         lambda: solve_modes(c_slip, vectors=False), lambda: solve_modes(c_slip),
+         None, "backward errors not computed (NaN) for the values-only run")
+    pair("eigenvalues alone: proportional, every mode",
+         lambda: solve_modes(p_slip, vectors=False), lambda: solve_modes(p_slip),
+         None, "backward errors not computed (NaN) for the values-only run")
+
+    # 3. a window or nev instead of every mode
+    tc = cases.cloud_target(c_slip)
+    fuc = c_slip.frequency_unit
+    pair(f"{nev} modes near a target instead of every mode (contact)",
+         lambda: solve_modes(c_slip, nev=nev, target=tc * fuc),
+         lambda: solve_modes(c_slip, method="dense"), None, "frictionless")
+    every = solve_modes(c_slip, method="dense", vectors=False).omega_reduced
+    inwin = np.sort(every.real[np.argsort(np.abs(every - tc))[:nev // 2]])
+    wa, wb = 0.5 * (inwin[0] + inwin[1]) * fuc, 0.5 * (inwin[-2] + inwin[-1]) * fuc
+    pair("a window instead of every mode (contact, marched PEP + contour count)",
+         lambda: solve_modes(c_slip, window=(wa, wb), method="pep"),
+         lambda: solve_modes(c_slip, method="dense"), None, "frictionless")
+
+    # 4. frictionless instead of frictional
+    _, c_stick = cases.case(N, "stick", "contact")
+    _ = c_stick.norms
+    ts = cases.cloud_target(c_stick)
+    pair(f"frictionless (3 dof) instead of frictional (6 dof): {nev} modes near a target",
+         lambda: solve_modes(c_slip, nev=nev, target=tc * fuc),
+         lambda: solve_modes(c_stick, nev=nev, target=ts * c_stick.frequency_unit), None,
+         "different packings' modes: the saving of the smaller problem")
+
+    # 5. trajectories
+    _trajectory(ctx, N, repeat)
+
+
+def _max(a):
+    a = np.asarray(a, float)
+    return None if a.size == 0 or np.all(np.isnan(a)) else float(np.nanmax(a))
+
+
+def _trajectory(ctx, N, repeat):
+    try:
+        from granslepc.continuation import trace_modes
+    except ImportError:
+        ctx.say("trajectories: granslepc.continuation is not on this commit (not measured)")
+        return
+    model, prob = cases.case(N, "stick", "proportional")
+    w0 = np.sort(prob.undamped_frequencies())
+    start = [float(w0[len(w0) // 3] * prob.frequency_unit)]
+    xi_c = 2.0 / (w0[len(w0) // 3] * prob.frequency_unit)
+    grid = np.linspace(0.05, 1.5, 20) * xi_c
+    fig = "trajectory"
+    t_fast, a = best_of(lambda: trace_modes(model, grid, start=start), repeat)
+    t_slow, b = best_of(lambda: trace_modes(model, grid, start=start, method="mumps"), repeat)
+    ctx.row(fig, what="one mode over 20 xi, proportional", seconds=t_fast, method=a.method,
+            replaced_seconds=t_slow, replaced_method=b.method, speedup=t_slow / t_fast,
+            max_difference=float(np.nanmax(np.abs(a.omega - b.omega) / np.abs(b.omega))))
