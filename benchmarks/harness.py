@@ -185,6 +185,7 @@ def worker(task: str, ranks: int = 1, timeout: float = 3600, **args) -> dict:
         mpiexec = shutil.which("mpiexec") or "mpiexec"
         cmd = [mpiexec, "-n", str(ranks), *cmd]
         env.update(MPI_ENV)
+        env.setdefault("OPENBLAS_NUM_THREADS", "1")  # one core per rank, not two threads each
     t = time.perf_counter()
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=env,

@@ -4,15 +4,20 @@
 One worker process per rank (:mod:`benchmarks.worker`, task ``pipeline``) on
 ``synthetic_packing(100000, seed=1)`` (a jittered fcc lattice, polydisperse, about
 half the neighbour pairs touching, a few rattlers; not in force balance: generated,
-not settled by the DEM), frictional (6 dof per grain), contact damping xi = 2e-7 s:
+not settled by the DEM), frictionless (3 dof per grain: a frictional LU of P(sigma)
+would hold about 1.5e9 entries, 25 GB, extrapolated from 1e4 grains), contact damping
+xi = 2e-7 s:
 
 1. assembly of the linear model;
-2. the modes of a narrow window holding about 20 modes near the reduced frequency 0.7
-   (marched PEP; the window's independent count is not run at this size: the contour
-   count's dense determinants on one rank are out of reach, ``window_count="none"``);
-3. the 50 modes nearest a target on the cloud of damped modes (PEP);
-4. one mode traced over 20 values of xi (continuation, when on this commit);
-5. the effective mass at 200 frequencies (direct MUMPS solves).
+2. the 50 modes nearest a target on the cloud of damped modes near the reduced
+   frequency 0.7 (PEP, shift-and-invert by MUMPS);
+3. one of them traced over 20 values of xi up to 0.6 of its critical damping
+   (continuation, one MUMPS LU per step);
+4. the effective mass at 200 frequencies across the band of those 50 modes, by their
+   modal expansion with the static correction (one LU of K) and direct solves at 3
+   check frequencies that estimate the truncation error: the direct method would need
+   200 LUs of H(omega), each as costly as stage 2's (its time per frequency is in the
+   scaling part).
 
 Time (slowest rank) and peak resident memory per rank for each stage; every returned
 pair's backward error. The estimate for 1e6 grains multiplies each stage by
@@ -27,7 +32,8 @@ GRAINS = 100000
 
 
 def run(ctx, grains=GRAINS):
-    args = dict(grains=grains, modes=20, near_modes=50, xi_points=20, frequencies=200)
+    args = dict(grains=grains, friction="slip", near_modes=50, xi_points=20, frequencies=200,
+                meff_method="modal")
     fig = "pipeline"
     ctx.figure(fig, title=f"{grains} grains through the pipeline under mpiexec -n 2")
     out = worker("pipeline", ranks=2, timeout=4 * 3600, **args)

@@ -1,13 +1,14 @@
 """Time and peak memory against the number of dofs, serially and under ``mpiexec -n 2``.
 
-Each point is one worker process (:mod:`benchmarks.worker`) on a synthetic frictional
-packing (``synthetic_packing(grains, seed=1)``, contact damping xi = 2e-7 s), so its
+Each point is one worker process (:mod:`benchmarks.worker`) on a synthetic frictionless
+packing (``synthetic_packing(grains, seed=1)``, 3 dof per grain, as the scale run;
+contact damping xi = 2e-7 s), so its
 peak resident memory per rank (VmHWM, imports included) is its own. Tasks: assembly of
 the linear model; one MUMPS LU of P(sigma) (the operator of every shift-and-invert
 solve; its factor's size); the 20 modes nearest a target (PEP); the ~20 modes of a
 window under proportional damping (the shortcut; the window's independent count is
 not scaled: at contact damping its contour count took over 10 minutes at 1000 grains
-here); one mode traced over 20 values of xi; the effective mass at 20 frequencies
+here); one mode traced over 20 values of xi; the effective mass at 10 frequencies
 (direct solves; the time per frequency is what scales). The exponent p of
 ``time = c dof^p`` is fitted in log-log per task and rank count, and that of the peak
 memory above the import baseline.
@@ -21,14 +22,16 @@ FULL = {"assembly": [1000, 3000, 10000, 30000, 100000], "lu": [1000, 3000, 10000
         "near": [1000, 3000, 10000, 30000], "window": [1000, 3000, 10000, 30000],
         "trace": [1000, 3000, 10000], "meff": [1000, 3000, 10000]}
 QUICK = {"assembly": [300, 1000], "near": [300, 1000]}
+#: frictionless throughout (the scale run's model; a frictional LU at 1e4 grains already
+#: holds 5.9e7 entries, 3.8x the frictionless one), per-task settings
 EXTRA = {"window": {"modes": 20, "damping": "proportional"}, "near": {"modes": 20},
-         "trace": {"xi_points": 20}, "meff": {"frequencies": 20}}
-
+         "trace": {"xi_points": 20}, "meff": {"frequencies": 10}}
+FRICTION = "slip"
 
 def run(ctx):
     sizes = QUICK if ctx.quick else FULL
     fig = "scaling"
-    ctx.figure(fig, title="time and peak memory per rank against dof (synthetic frictional "
+    ctx.figure(fig, title="time and peak memory per rank against dof (synthetic frictionless "
                "packings, contact damping)",
                plot={"x": "dof", "y": "seconds", "series": "series", "logx": True,
                      "logy": True, "kind": "scaling", "y2": "peak_mib_per_rank"})
@@ -37,7 +40,7 @@ def run(ctx):
             xs, ts, ms = [], [], []
             for g in grains:
                 out = worker(task, ranks=ranks, timeout=600 if ctx.quick else 3600,
-                             grains=g, **EXTRA.get(task, {}))
+                             grains=g, friction=FRICTION, **EXTRA.get(task, {}))
                 if "error" in out:
                     ctx.row(fig, series=f"{task}, {ranks} rank(s)", task=task, ranks=ranks,
                             grains=g, dof=None, seconds=None, peak_mib_per_rank=None,
@@ -51,7 +54,7 @@ def run(ctx):
                     continue
                 sec = stage["seconds"]
                 if task == "meff":
-                    sec = sec / EXTRA["meff"]["frequencies"]
+                    sec = sec / EXTRA["meff"]["frequencies"]  # per frequency
                 peak = max(stage["peak_mib"])
                 ctx.row(fig, series=f"{task}, {ranks} rank(s)", task=task, ranks=ranks,
                         grains=g, dof=out["dof"], seconds=sec, peak_mib_per_rank=peak,

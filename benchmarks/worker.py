@@ -144,14 +144,15 @@ def main(argv=None):
         info["window"] = {"rad_s": list(w), "modes": len(ms), "method": ms.method,
                           "max_eta": float(np.max(ms.backward_error)) if len(ms) else None,
                           "count": None if ms.count is None else ms.count["count"]}
+    near = None
     if "near" in tasks:
         nev = int(a.get("near_modes", 50 if ns.task == "pipeline" else a.get("modes", 50)))
         _, X = undamped_modes(problem, nev=2, target=target * fu)
         t = complex(np.mean(damped_estimate(problem, X)))
-        ms = st.run("near", lambda: solve_modes(problem, nev=nev, target=t,
-                                                method=a.get("method", "auto")))
-        info["near"] = {"modes": len(ms), "method": ms.method,
-                        "max_eta": float(np.max(ms.backward_error))}
+        near = st.run("near", lambda: solve_modes(problem, nev=nev, target=t,
+                                                  method=a.get("method", "auto")))
+        info["near"] = {"modes": len(near), "method": near.method,
+                        "max_eta": float(np.max(near.backward_error))}
     if "trace" in tasks:
         try:
             from granslepc.continuation import trace_modes
@@ -166,11 +167,21 @@ def main(argv=None):
                              "max_eta": float(np.nanmax(tr.backward_error))}
     if "meff" in tasks:
         from granslepc import effective_mass
-        w0, _ = undamped_modes(problem, nev=1, target=target * fu)
-        omega = np.linspace(0.2, 2.0, int(a.get("frequencies", 200))) * float(w0[0])
-        em = st.run("meff", lambda: effective_mass(model, omega))
+        k = int(a.get("frequencies", 200))
+        if a.get("meff_method", "direct") == "modal" and near is not None:
+            # the expansion over the modes just computed, across their band, with the static
+            # correction (one LU of K) and direct checks (3 LUs) estimating the truncation
+            lo, hi = np.min(near.omega.real), np.max(near.omega.real)
+            omega = np.linspace(lo, hi, k)
+            em = st.run("meff", lambda: effective_mass(model, omega, method="modal",
+                                                       modes=near))
+        else:
+            w0, _ = undamped_modes(problem, nev=1, target=target * fu)
+            omega = np.linspace(0.2, 2.0, k) * float(w0[0])
+            em = st.run("meff", lambda: effective_mass(model, omega))
         info["meff"] = {"frequencies": len(omega), "method": em.method,
-                        "finite": bool(np.all(np.isfinite(em.mass)))}
+                        "finite": bool(np.all(np.isfinite(em.mass))),
+                        "truncation": getattr(em, "truncation", None)}
     info["stages"] = st.out
     # VmHWM is reset before each stage: the process's peak is the largest stage peak
     peaks = [stage["peak_mib"] for stage in st.out.values()] + [baseline]

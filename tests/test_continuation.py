@@ -110,18 +110,44 @@ def test_proportional_n14_all_modes():
     model = _model(14, "slip", "proportional")
     w0, _ = _undamped(14, "slip")
     xi = np.linspace(0.0, 1.1 * 2 / w0[0], 37)  # through every xi_c
-    tr = trace_modes(model, xi, start="all")
+    # method="dense": the continuation itself ("auto" takes the closed form, tested below)
+    tr = trace_modes(model, xi, start="all", method="dense")
     assert tr.omega.shape == (37, 84) and tr.damping_model == "proportional"
     w0_cols = np.concatenate([w0, w0])
     reached = _check_proportional(tr, w0_cols)
     assert reached.all()
 
 
+def test_proportional_closed_form_without_continuation():
+    """method="auto" on a proportional family: every point in closed form from the
+    undamped pair (no factorization, no step), the same checks against PHYSICS.md 5 with
+    the independent eigh omega_0, and equal to the continuation to 1e-12 of omega_0."""
+    model = _model(14, "slip", "proportional")
+    w0, _ = _undamped(14, "slip")
+    xi = np.linspace(0.0, 1.1 * 2 / w0[0], 37)
+    tr = trace_modes(model, xi, start="all")
+    assert tr.method == "continuation:proportional" and tr.damping_model == "proportional"
+    assert _check_proportional(tr, np.concatenate([w0, w0])).all()
+    assert all(np.all(v == 0) for v in tr.work.values())
+    cont = trace_modes(model, xi, start="all", method="dense")
+    scale = np.abs(tr.omega_n0)[None, :]
+    assert np.nanmax(np.abs(tr.omega - cont.omega) / scale) <= 1e-12
+    assert np.nanmax(np.abs(tr.partner - cont.partner) / scale) <= 1e-12
+    # a sparse start on the shipped N = 400 packing, and a problem declared B = xi K
+    w4, _ = _undamped(400, "slip")
+    start = [w4[300]]
+    grid = np.linspace(1e-6, 1.5 * 2 / w4[300], 9)
+    tr = trace_modes(_model(400, "slip", "proportional"), grid, start=start)
+    assert tr.method == "continuation:proportional"
+    assert _check_proportional(tr, w4[[300]]).all()
+
+
 def test_proportional_n14_stick_and_n400_sparse():
     """Frictional N = 14 (dense path) and N = 400 frictionless (MUMPS) modes, proportional."""
     w0, _ = _undamped(14, "stick")
     xi = np.linspace(0.0, 5.1 / w0[20], 21)  # no point within 1e-6 of any xi_c
-    tr = trace_modes(_model(14, "stick", "proportional"), xi, start=w0[[0, 20, 60]])
+    tr = trace_modes(_model(14, "stick", "proportional"), xi, start=w0[[0, 20, 60]],
+                     method="dense")
     assert tr.method == "continuation:dense"
     assert _check_proportional(tr, w0[[0, 20, 60]])[1:].all()
 
@@ -129,7 +155,7 @@ def test_proportional_n14_stick_and_n400_sparse():
     starts = [6.5e3, 15e3]
     idx = [int(np.argmin(np.abs(w0 - s))) for s in starts]
     xi = np.linspace(2e-5, 1.5 * 2 / w0[idx[0]], 16)  # a grid starting above 0
-    tr = trace_modes(_model(400, "slip", "proportional"), xi, start=starts)
+    tr = trace_modes(_model(400, "slip", "proportional"), xi, start=starts, method="mumps")
     assert tr.method == "continuation:mumps"
     assert _check_proportional(tr, w0[idx]).all()
 

@@ -9,11 +9,11 @@ import scipy.linalg as sla
 
 from .. import _mpi
 from .._blas import SMALL, single_threaded
-from ..errors import InputError
+from ..errors import AccuracyError, InputError
 from ..modes import accepted_error
 from ..problem import QuadraticEigenproblem
 from .operators import DenseFamily, SparseFamily
-from .tracer import ModeTracer, TraceSettings
+from .tracer import ModeTracer, TraceSettings, _Result
 from .trajectories import Trajectories
 
 __all__ = ["trace_modes", "DENSE_AUTO_MAX", "DENSE_MAX"]
@@ -178,6 +178,64 @@ def _pick_starts(problem, start, dense, start_rtol):
     return np.array(chosen), vectors
 
 
+# ----------------------------------------------------- proportional: closed form
+def _closed_form(problem, c, modes, grid, eta_target):
+    """Trajectories of ``B(xi) = xi c K`` without continuation: (_Result, work) per mode.
+
+    Each undamped pair (omega_0, x) stays an eigenvector for every xi, and omega solves
+    ``omega^2 + i xi c omega_0^2 omega - omega_0^2 = 0`` (PHYSICS.md 5): below
+    ``xi_c = 2 / (c omega_0)`` the root with Re omega > 0, past it the slow overdamped
+    root (the fast one is the partner), the branch rule of :class:`Trajectories`. The
+    backward error of every point is computed from ``M x`` and ``K x`` (one product of
+    each per mode, no factorization). Problem units (grid: reduced xi). Collective.
+    """
+    mpi = problem.comm.tompi4py()
+    nM, _, nK = problem.norms
+    r0, r1 = problem.ownership_range
+    xv = problem.M.createVecRight()
+    mx, kx = problem.M.createVecLeft(), problem.M.createVecLeft()
+    out = []
+    try:
+        for w0, x_full in modes:
+            x = np.ascontiguousarray(x_full[r0:r1], dtype=complex)
+            xv.setArray(x)
+            problem.M.mult(xv, mx)
+            problem.K.mult(xv, kx)
+            Mx, Kx = mx.getArray().copy(), kx.getArray().copy()
+            xx = np.sqrt(mpi.allreduce(float(np.sum(np.abs(x) ** 2))))
+            xi_e = c * np.asarray(grid, float)  # B(xi) = xi_e K
+            q = xi_e * w0 / 2
+            root = w0 * np.sqrt(np.abs((1 - q) * (1 + q)))
+            under = q < 1
+            slow = np.where(under, root - 1j * xi_e * w0 * w0 / 2, -1j * w0 / (q + root / w0))
+            fast = -1j * w0 * (q + root / w0)
+
+            def eta(w, xi_e=xi_e, Mx=Mx, Kx=Kx, xx=xx):
+                R = Mx[:, None] * (w * w)[None, :] + Kx[:, None] * (1j * w * xi_e - 1)[None, :]
+                rn = np.sqrt(mpi.allreduce(np.sum(np.abs(R) ** 2, axis=0)))
+                aw = np.abs(w)
+                return rn / ((aw * aw * nM + aw * xi_e * nK + nK) * xx)
+
+            partner = np.where(under, complex(np.nan, np.nan), fast)
+            e, pe = eta(slow), np.where(under, np.nan, eta(fast))
+            xi_c = 2.0 / (c * w0)
+            reached = grid[-1] >= xi_c
+            res = _Result(omega=slow, eta=e, partner=partner, partner_eta=pe,
+                          xi_c=xi_c if reached else np.nan,
+                          omega_c=-1j * w0 if reached else complex(np.nan, np.nan))
+            worst = max(float(np.max(e)), float(np.nanmax(pe)) if np.any(~under) else 0.0)
+            if worst > eta_target:
+                raise AccuracyError(
+                    f"proportional trajectory from omega_0 = {w0 * problem.frequency_unit:.6g} "
+                    f"rad/s: backward error {worst:.2e} above {eta_target:.1e} (the undamped "
+                    "pair is not accurate enough); use method='mumps' to continue instead")
+            out.append((res, {"factorizations": 0, "solves": 0, "steps": 0, "fallbacks": 0}))
+    finally:
+        for v in (xv, mx, kx):
+            v.destroy()
+    return out
+
+
 # --------------------------------------------------------------------- tracing
 def _trace_all(family, settings, modes, grid):
     """Trace modes [(omega_0, x_full)] on one family; list of (_Result, work dict)."""
@@ -286,8 +344,13 @@ def trace_modes(family, xi, *, start, comm=None, tol=1e-10, method="auto", group
     method : {"auto", "mumps", "dense"}
         Linear solver of the corrector: MUMPS through PETSc (distributed), or
         LAPACK on one process (n <= DENSE_MAX); "auto": dense for n <=
-        DENSE_AUTO_MAX. PETSc options prefix ``gs_trace_`` (KSP, PC and the
-        eigensolver fallback), e.g. ``-gs_trace_mat_mumps_icntl_14 50``.
+        DENSE_AUTO_MAX, and no continuation at all for a proportional family
+        (``B(xi) = xi c K``: a proportional LinearModel, or a problem with
+        ``xi`` known): every point from the undamped pair in closed form
+        (PHYSICS.md 5), with its backward error, method
+        ``"continuation:proportional"``. "mumps" and "dense" always continue.
+        PETSc options prefix ``gs_trace_`` (KSP, PC and the eigensolver
+        fallback), e.g. ``-gs_trace_mat_mumps_icntl_14 50``.
     groups : int
         1: every rank works on one distributed problem. k > 1: the ranks are
         split into k sub-communicators (``granslepc._mpi.split``), each traces a
@@ -343,6 +406,11 @@ def trace_modes(family, xi, *, start, comm=None, tol=1e-10, method="auto", group
     modes = list(zip(w0, vectors, strict=True))
     settings = TraceSettings(eta_target=accepted_error(float(tol)))
     grid_r = grid * fu
+    if method == "auto" and problem.xi not in (None, 0.0):
+        # B(xi) = xi c K: every point in closed form (PHYSICS.md 5), nothing to continue
+        results = _closed_form(problem, problem.xi, modes, grid_r, settings.eta_target)
+        return _assemble(results, grid, w0, fu, isinstance(start, str), "proportional",
+                         float(tol), damping_model)
     log.info("tracing %d mode(s) over %d values of xi (%s, %d group(s))", len(modes),
              len(grid), kind, groups)
     if groups == 1:

@@ -63,7 +63,8 @@ class Trajectories:
         Backward error (Tisseur, 2-norms, as ``ModeSet.backward_error``) of
         every point of ``omega`` and ``partner``.
     method : str
-        ``"continuation:<linear solver>"`` (``mumps`` or ``dense``).
+        ``"continuation:<linear solver>"`` (``mumps`` or ``dense``), or
+        ``"continuation:proportional"`` (closed form, no continuation: B = xi c K).
     tol : float
         Relative tolerance asked.
     damping_model : str
