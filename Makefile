@@ -1,6 +1,7 @@
 # The two commands of the README:
 #   make main   -- set up (if needed) and run the main job on the shipped default packing
-#   make test   -- set up (if needed) and run the test suite, serially and under mpiexec -n 2
+#   make test   -- set up (if needed) and run the test suite, serially and under mpiexec -n 2,
+#                  and the benchmarks' smoke run
 .PHONY: setup main test test-fast test-serial test-mpi lint bench
 
 VENV := .venv
@@ -19,6 +20,7 @@ test: setup
 	$(VENV)/bin/ruff check granslepc tests drivers benchmarks
 	$(PYTEST) -q tests
 	$(MPIEXEC) $(PYTEST) -q -m mpi tests
+	$(VENV)/bin/python -m benchmarks --quick
 
 # The fast lane while working: the serial suite without the tests marked slow
 # (DEM runs, N = 400 dense solves and windows, the README example). CI runs `make test`.
@@ -28,6 +30,9 @@ test-fast: setup
 lint: setup
 	$(VENV)/bin/ruff check granslepc tests drivers benchmarks
 
+# The benchmark suite (about an hour on 2 quiet cores): benchmarks/results/report.md.
+# `make test` runs its smoke run, `python -m benchmarks --quick`, into the git-ignored
+# benchmarks/results/quick/.
 bench: setup
 	@bash scripts/setup_bench.sh
-	for b in benchmarks/bench_*.py; do $(VENV)/bin/python $$b || exit 1; done
+	$(VENV)/bin/python -m benchmarks

@@ -2,8 +2,11 @@
 figures (CSV, results.json) and report.md with its plots.
 
 The full run writes ``benchmarks/results/`` (committed: the report of a real run, with
-the machine's state in it); ``--quick`` (the CI smoke run) writes
-``benchmarks/results/quick/`` (not committed). Exit status 1 when a part failed.
+the machine's state in it); ``--quick`` (the smoke run of ``make test``) writes
+``benchmarks/results/quick/`` (ignored by git). Exit status 1 when a part raised or an
+accuracy check failed (an error against an independent reference above what the
+solver promises, a backward error above the accepted one, a mode missing); times are
+never checked.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from pathlib import Path
 from . import harness, report
 
 PARTS = ["peers", "shortcuts", "pareto", "scaling", "scale", "legacy"]
-QUICK_PARTS = ["peers", "shortcuts", "pareto", "scaling"]
+QUICK_PARTS = ["peers", "shortcuts", "pareto", "scaling", "scale"]
 
 
 def main(argv=None):
@@ -28,6 +31,10 @@ def main(argv=None):
     ap.add_argument("--parts", nargs="+", choices=PARTS, help="run only these parts")
     ap.add_argument("--out", type=Path, help="output directory (default benchmarks/results "
                     "or benchmarks/results/quick)")
+    ap.add_argument("--scale-grains", type=int, help="grains of the scale part's pipeline "
+                    "(default 100000; quick: 300)")
+    ap.add_argument("--scaling-max", type=int, help="largest packing (grains) of the scaling "
+                    "part (default: every size of its table)")
     args = ap.parse_args(argv)
     out = args.out or harness.ROOT / "benchmarks" / "results" / ("quick" if args.quick else "")
     parts = args.parts or (QUICK_PARTS if args.quick else PARTS)
@@ -38,7 +45,9 @@ def main(argv=None):
     failed = False
     for name in parts:
         mod = importlib.import_module(f"benchmarks.{name}")
-        ctx = harness.Context(quick=args.quick, part=name)
+        ctx = harness.Context(quick=args.quick, part=name,
+                              options={"scale_grains": args.scale_grains,
+                                       "scaling_max": args.scaling_max})
         ctx.results = results
         print(f"== {name} (load {harness.load():.2f})", flush=True)
         body = {"doc": (mod.__doc__ or "").strip(), "load": [harness.load()]}
@@ -49,7 +58,12 @@ def main(argv=None):
             failed = True
             body["error"] = f"{type(exc).__name__}: {exc}"
             traceback.print_exc()
-        body.update(seconds=time.perf_counter() - t, lines=ctx.lines,
+        failed_checks = [c["what"] for c in ctx.checks if not c["ok"]]
+        if failed_checks:
+            failed = True
+            body.setdefault("error", f"{len(failed_checks)} accuracy check(s) failed: "
+                            + "; ".join(failed_checks))
+        body.update(seconds=time.perf_counter() - t, lines=ctx.lines, checks=ctx.checks,
                     text=getattr(ctx, "text", ""),
                     figures={k: vars(f) for k, f in ctx.figures.items()})
         body["load"].append(harness.load())

@@ -81,22 +81,79 @@ def _undamped_arpack(problem, center, k):
     return np.sqrt(np.clip(np.sort(w2), 0, None))
 
 
-def exact_all(problem):
-    """Every exact root (Re >= 0 half) of a proportional problem, problem units."""
-    return roots(_undamped_dense(problem), problem.xi)
+def roots_error(w0, xi, n, w0_max):
+    """A bound of the relative error of :func:`roots` (same order) from the omega_0 error.
+
+    A symmetric eigensolver (eigh; eigsh to full accuracy) gets omega_0^2 to within
+    ``n eps w0_max^2``, i.e. ``|d w0| / w0 <= n eps (w0_max / w0)^2 / 2``; the map to
+    the roots amplifies it by its own condition (measured by a finite difference: near
+    critical damping the square root makes it large). A factor 4 of margin.
+    """
+    w0 = np.asarray(w0, float)
+    rel = 0.5 * n * np.finfo(float).eps * (w0_max / np.maximum(w0, 1e-300)) ** 2
+    over = 0.5 * xi * w0 >= 1
+
+    def branches(w):  # roots' layout, with the branch of each w0 held fixed
+        a = 0.5 * xi * w
+        s = np.sqrt(np.abs((1 - a) * (1 + a)))
+        plus = np.where(~over, w * (s - 1j * a), -1j * w * (a - s))
+        return np.concatenate([plus, (-1j * w * (a + s))[over]])
+
+    h = 1e-7
+    a, b = branches(w0), branches(w0 * (1 + h))
+    amp = np.abs(b - a) / (h * np.maximum(np.abs(a), 1e-300))
+    rel_all = np.concatenate([rel, rel[over]])
+    return 4 * np.maximum(amp, 1.0) * rel_all + 4 * np.finfo(float).eps
 
 
-def exact_near(problem, target, nev):
-    """The exact roots (Re >= 0 half) nearest ``target`` (problem units), at least 3 nev.
+def exact_all(problem, with_error=False):
+    """Every exact root (Re >= 0 half) of a proportional problem, problem units
+    (and a bound of the relative error of each, :func:`roots_error`)."""
+    w0 = _undamped_dense(problem)
+    w = roots(w0, problem.xi)
+    return (w, roots_error(w0, problem.xi, problem.n, w0.max())) if with_error else w
+
+
+def exact_near(problem, target, nev, with_error=False):
+    """The exact roots (Re >= 0 half) nearest ``target`` (problem units), at least 3 nev
+    (and a bound of the relative error of each, :func:`roots_error`).
 
     Proportional damping; from omega_0 by eigh (n <= REFERENCE_DENSE_MAX) or eigsh.
     """
     if problem.n <= REFERENCE_DENSE_MAX:
-        w = exact_all(problem)
+        w, e = exact_all(problem, with_error=True)
     else:
         c = float(np.sqrt(abs(target**2 / (1 - 1j * problem.xi * target))))
-        w = roots(_undamped_arpack(problem, c, min(problem.n - 2, 4 * nev)), problem.xi)
-    return w[np.argsort(np.abs(w - target))[:3 * nev]]
+        w0 = _undamped_arpack(problem, c, min(problem.n - 2, 4 * nev))
+        w = roots(w0, problem.xi)
+        # the largest omega_0 (||K|| / m) bounds the error of the shift-inverted ones too
+        M, _, K = problem.to_scipy()
+        w0_max = float(np.sqrt(spla.norm(K, 1) / M.diagonal().min()))
+        e = roots_error(w0, problem.xi, problem.n, w0_max)
+    keep = np.argsort(np.abs(w - target))[:3 * nev]
+    return (w[keep], e[keep]) if with_error else w[keep]
+
+
+def reference_errors(problem, omega, X):
+    """A first-order bound ``4 kappa eta`` of the relative error of each reference pair
+    (its own backward error and condition number, problem units)."""
+    from granslepc.modes import pair_errors
+    eta, kappa = pair_errors(problem, omega, X)
+    return 4 * kappa * eta + 4 * np.finfo(float).eps
+
+
+def within(found, reference, reference_error, tol):
+    """``(ok, worst error, its bound)``: every nonzero found value within ``tol`` plus the
+    reference's own error bound of the reference value nearest it (relative)."""
+    found = np.asarray(found)
+    found = found[found != 0]
+    if len(found) == 0:
+        return True, 0.0, tol
+    j = np.abs(found[:, None] - np.asarray(reference)[None, :]).argmin(axis=1)
+    err = np.abs(found - np.asarray(reference)[j]) / np.abs(found)
+    bound = tol + np.asarray(reference_error)[j]
+    k = int(np.argmax(err / bound))
+    return bool(np.all(err <= bound)), float(err[k]), float(bound[k])
 
 
 def paper_state_space(problem, vectors=True):

@@ -133,6 +133,8 @@ class Context:
     part: str = ""
     figures: dict = field(default_factory=dict)
     lines: list = field(default_factory=list)
+    checks: list = field(default_factory=list)
+    options: dict = field(default_factory=dict)
 
     def figure(self, name, *, title="", plot=None, note=""):
         """Declare a figure (title, plot spec: x, y, series, logx/logy, fit)."""
@@ -147,6 +149,14 @@ class Context:
         print(f"  [{self.part}/{name}] " + ", ".join(f"{k}={_short(v)}"
                                                     for k, v in clean.items()), flush=True)
         return clean
+
+    def check(self, ok, what):
+        """An accuracy check (not a timing): recorded, printed; a failed one fails the run."""
+        ok = bool(ok)
+        self.checks.append({"ok": ok, "what": str(what)})
+        if not ok:
+            print(f"  CHECK FAILED: {what}", flush=True)
+        return ok
 
     def say(self, text):
         """A line of the part's findings (printed, and kept for the report)."""

@@ -12,11 +12,12 @@ the reference). The reference never comes from the solver measured:
   ``eig``, itself accurate to about kappa x 1e-13.
 
 Methods: granslepc's dense path (all modes, one point), the PEP types (toar, linear,
-qarnoldi, jd; stoar refuses complex targets), the state-space EPS, the continuation
+qarnoldi, jd; stoar takes real targets only), the state-space EPS, the continuation
 in xi from the undamped modes (when ``granslepc.continuation`` exists), and the
 proportional shortcut. The problem's 2-norms are computed before the timings (they
 are shared by every solve of a problem). Cases: the shipped N = 14 and N = 400
-packings (DEM-settled), synthetic packings of 4000 and 10000 grains.
+packings (DEM-settled), synthetic packings of 4000 (frictional) and 10000 grains
+(frictionless).
 """
 
 from __future__ import annotations
@@ -26,8 +27,10 @@ import numpy as np
 from . import cases
 from .harness import best_of
 
+# S10000 frictionless (n = 27000 after rattlers): its frictional LU would hold 3.8x the
+# entries, minutes per solve on this machine
 FULL = [("N14", "stick"), ("N400", "slip"), ("N400", "stick"), ("S4000", "stick"),
-        ("S10000", "stick")]
+        ("S10000", "slip")]
 QUICK = [("N14", "stick")]
 
 
@@ -46,8 +49,8 @@ def _methods(name, prob, damping, quick, large):
 
     if prob.n <= 2400:
         out.append(("dense", None, lambda tol, nev, target: solve_modes(prob, method="dense")))
-    types = ("toar", "linear", "qarnoldi") if large else ("toar", "linear", "qarnoldi", "stoar",
-                                                          "jd")
+    # (stoar is left out: it takes real targets only, and these are complex)
+    types = ("toar", "linear", "qarnoldi") if large else ("toar", "linear", "qarnoldi", "jd")
     for t in types:
         out.append((f"pep:{t}", tols, modes(method="pep",
                                             solver_parameters={"pep_type": t})))
@@ -68,8 +71,12 @@ def _continuation(model, prob, nev, target, quick, large):
     fu = prob.frequency_unit
     w0, _ = undamped_modes(prob, nev=nev, target=abs(target) * fu)
 
+    # the continuation itself, also under proportional damping (where "auto" takes the
+    # closed form: the proportional shortcut's row)
+    how = "dense" if prob.n <= 200 else "mumps"
+
     def solve(tol, nev_, target_):
-        return trace_modes(model, [model.xi], start=w0, tol=tol)
+        return trace_modes(model, [model.xi], start=w0, tol=tol, method=how)
 
     return ("continuation", (1e-6, 1e-10) if quick or large else (1e-6, 1e-8, 1e-10, 1e-12),
             solve)
@@ -91,10 +98,13 @@ def _case(ctx, name, friction, damping):
     nev = 10 if prob.n < 200 else 20
     target = cases.cloud_target(prob)
     if damping == "proportional":
-        reference = cases.exact_near(prob, target, nev)
+        reference, ref_err = cases.exact_near(prob, target, nev, with_error=True)
         how = "exact roots (omega_0 from scipy)"
     else:
-        reference, _ = cases.half(*cases.paper_state_space(prob, vectors=False))
+        reference, X = cases.half(*cases.paper_state_space(prob, vectors=True))
+        keep = np.argsort(np.abs(reference - target))[:3 * nev]
+        reference = reference[keep]
+        ref_err = cases.reference_errors(prob, reference, X[:, keep])
         how = "the paper's dense state-space eig"
     near = reference[np.argsort(np.abs(reference - target))[:nev]]
     fig = f"pareto_{name}_{friction}_{damping}"
@@ -127,9 +137,22 @@ def _case(ctx, name, friction, damping):
                 keep = np.argsort(np.abs(omega - target))[:nev]
                 omega, eta = omega[keep], eta[keep]
             err = cases.rel_errors(omega, reference)
+            lost = cases.missing(omega, near[:nev_m])
             ctx.row(fig, method=label, tol=tol if tols else None, seconds=sec,
                     max_error=float(err.max()), max_eta=float(np.max(eta)), n=prob.n,
-                    missing=cases.missing(omega, near[:nev_m]))
+                    missing=lost)
+            # what solve_modes and trace_modes promise: kappa eta <= tol for every pair
+            # returned unflagged; the nearest modes all there
+            promised = tol if tols else 1e-10
+            flagged = np.asarray(getattr(ms, "flagged", np.zeros(len(omega), bool)))
+            if label == "dense":
+                flagged = flagged[keep]
+            ok, worst, bound = cases.within(omega[~flagged], reference, ref_err, promised)
+            ctx.check(ok, f"{fig} {label} tol {promised:g}: relative error {worst:.1e} <= "
+                      f"{bound:.1e} (tol + the reference's own error)")
+            if label != "pep:jd":  # jd's nev is capped, its set is a subset
+                ctx.check(lost == 0, f"{fig} {label} tol {promised:g}: {lost} of the "
+                          f"{nev_m} nearest modes missing")
 
 
 def _omega_eta(ms, prob):

@@ -67,6 +67,7 @@ def all_modes(ctx):
     ctx.figure(fig, title=f"every mode, {name} {kind} (n = {model.n_dof}), contact damping "
                "xi = 2e-7 s: time and largest backward error, reduced and SI units")
     repeat = 3 if ctx.quick else 2
+    reference = None  # the paper's eig in reduced units (rad/s): the independent reference
     for units in ("reduced", "SI"):
         si = units == "SI"
         prob = _fresh(model, si)
@@ -83,6 +84,11 @@ def all_modes(ctx):
         sec, (w, X) = best_of(lambda prob=prob: cases.paper_state_space(prob, True), repeat)
         wh, Xh = cases.half(w, X)
         rows["paper: state-space numpy eig"] = (sec, _eta(prob, wh, Xh), len(wh))
+        if reference is None:  # the reduced units' run: the reference and its own error
+            ref = wh * prob.frequency_unit
+            near = np.abs(ref[:, None] - ms.omega[None, :]).argmin(axis=1)
+            reference = (ref, 4 * ms.condition[near] * rows["paper: state-space numpy eig"][1])
+        _check_against(ctx, f"{name} {units}, granslepc dense", ms, *reference)
         sec, (w, _) = best_of(lambda prob=prob: cases.paper_state_space(prob, False), repeat)
         rows["paper: state-space numpy eig, values only"] = (sec, None, len(cases.half(w)[0]))
         M, B, K = prob.to_scipy()
@@ -104,6 +110,28 @@ def all_modes(ctx):
                 f"{paper[1]:.1e} ({paper[1] / base_eta:.1f}x granslepc's); values only: "
                 f"granslepc {rows['granslepc dense, values only'][0]:.2f} s, paper "
                 f"{rows['paper: state-space numpy eig, values only'][0]:.2f} s")
+
+
+def _check_against(ctx, what, ms, reference, reference_error, tol=1e-10):
+    """Accuracy checks of a ModeSet against an independent dense reference (rad/s).
+
+    Every backward error within ``accepted_error(tol)``; every nonzero reference value
+    found; each nonzero mode within ``tol`` (what solve_modes promises, kappa eta <= tol)
+    plus ``reference_error`` of the reference value nearest it (its own first-order
+    error, 4 kappa eta_ref in reduced units).
+    """
+    from granslepc.modes import accepted_error
+    ctx.check(float(np.max(ms.backward_error)) <= accepted_error(tol),
+              f"{what}: backward error {float(np.max(ms.backward_error)):.1e} <= "
+              f"{accepted_error(tol):.0e}")
+    omega = np.asarray(ms.omega)
+    keep = np.abs(reference) > 1e-8 * np.abs(reference).max()
+    rz, rerr = reference[keep], reference_error[keep]
+    ctx.check(cases.missing(omega, rz) == 0,
+              f"{what}: every mode of the reference found ({cases.missing(omega, rz)} missing)")
+    ok, worst, bound = cases.within(omega, rz, rerr, tol)
+    ctx.check(ok, f"{what}: relative error against the reference {worst:.1e} <= {bound:.1e} "
+              "(tol + the reference's own error)")
 
 
 def companion(M, B, K):
@@ -176,6 +204,7 @@ def near_target(ctx):
     sec, ms = best_of(lambda: solve_modes(prob, nev=nev, target=target * fu, method="pep"),
                       repeat)
     rows["granslepc PEP, tol 1e-10"] = (sec, float(ms.backward_error.max()))
+    ms_10 = ms
     sec, ms = best_of(lambda: solve_modes(prob, nev=nev, target=target * fu, method="pep",
                                           tol=1e-12, on_inaccurate="flag",
                                           solver_parameters={"pep_tol": 1e-14}), repeat)
@@ -189,6 +218,7 @@ def near_target(ctx):
 
     sec, (w, X) = best_of(lambda: arpack(lambda: companion_inverse(M, B, K, target)), repeat)
     rows["ARPACK eigs, splu of P(sigma)"] = (sec, _eta(prob, w, X))
+    w_arpack = w
 
     def textbook():
         lu = spla.splu((A - target * E).tocsc())
@@ -198,6 +228,19 @@ def near_target(ctx):
     rows["ARPACK eigs, splu of A - sigma E"] = (sec, _eta(prob, w, X))
     sec, (w, X) = best_of(lambda: plain_pep(prob, nev, target), repeat)
     rows["plain slepc4py PEP, SLEPc defaults"] = (sec, _eta(prob, w, X))
+    # the inner nev - 5 of ARPACK's set (a tie at its edge is no disagreement), and
+    # granslepc's backward errors within what it accepts at each tol
+    from granslepc.modes import accepted_error
+    arp_near = w_arpack[np.argsort(np.abs(w_arpack - target))]
+    for label, ms_, tol_ in (("tol 1e-10", ms_10, 1e-10), ("tol 1e-12", ms, 1e-12)):
+        found = ms_.omega_reduced
+        ctx.check(cases.missing(found, arp_near[:max(nev - 5, 1)]) == 0,
+                  f"{name} near target, granslepc PEP {label}: ARPACK's nearest modes found")
+        kept = ~np.asarray(ms_.flagged)  # tol 1e-12 runs with on_inaccurate="flag"
+        worst = float(np.max(ms_.backward_error[kept], initial=0.0))
+        ctx.check(worst <= accepted_error(tol_),
+                  f"{name} near target, granslepc PEP {label}: backward error of the "
+                  f"unflagged pairs {worst:.1e} <= {accepted_error(tol_):.0e}")
     base, base_eta = rows["granslepc PEP, tol 1e-10"]
     for method, (sec, eta) in rows.items():
         ctx.row(fig, method=method, seconds=sec, max_eta=eta, time_vs_granslepc=sec / base,

@@ -92,11 +92,15 @@ def goals(results):
     def verdict(ok):
         return "**met**" if ok else "**missed**"
 
+    quick = results.get("quick")
+    case = "N = 14 (quick run: the goals are set for N = 400)" if quick else "N = 400"
+    nev = 10 if quick else 50
     sc = {r["shortcut"]: r for r in _rows(results, "shortcuts", "shortcuts")}
-    key = next((k for k in sc if k.startswith("proportional: 50 modes")), None)
+    key = next((k for k in sc if k.startswith(f"proportional: {nev} modes")), None)
     if key:
         r = sc[key]
-        out.append(f"- Proportional shortcut, 50 modes of N = 400 frictional: {r['seconds']:.3f} s "
+        out.append(f"- Proportional shortcut, {nev} modes of {case} frictional: "
+                   f"{r['seconds']:.3f} s "
                    f"vs the PEP {r['replaced_seconds']:.3f} s = {r['speedup']:.1f}x (goal >= "
                    f"20x), error against the exact roots {r['max_error']:.1e} (goal <= 1e-12): "
                    f"{verdict(r['speedup'] >= 20 and r['max_error'] <= 1e-12)}")
@@ -109,7 +113,7 @@ def goals(results):
         speed = arp["seconds"] / best["seconds"]
         book = nt["ARPACK eigs, splu of A - sigma E"]["seconds"] / best["seconds"]
         ok = speed >= 3 and best["max_eta"] <= arp["max_eta"]
-        out.append(f"- 50 modes near a target, N = 400 frictional, against ARPACK "
+        out.append(f"- {nev} modes near a target, {case} frictional, against ARPACK "
                    f"shift-invert (P(sigma) LU): granslepc ({text}) {best['seconds']:.2f} s at "
                    f"eta {best['max_eta']:.1e}, ARPACK {arp['seconds']:.2f} s at eta "
                    f"{arp['max_eta']:.1e}: {speed:.1f}x (goal >= 3x at equal backward "
@@ -129,12 +133,20 @@ def goals(results):
             eta_ok = (p["max_eta"] >= g["max_eta"]) if units == "reduced" \
                 else (p["max_eta"] >= 100 * g["max_eta"])
             want = "no worse" if units == "reduced" else ">= 100x smaller"
-            out.append(f"- Every mode, {units} units: granslepc dense {g['seconds']:.2f} s vs "
+            out.append(f"- Every mode, {case} ({'frictional' if quick else 'frictionless'}), "
+                       f"{units} units: granslepc dense {g['seconds']:.2f} s vs "
                        f"the paper's state-space eig {p['seconds']:.2f} s = {ratio:.2f}x (goal "
                        f"<= 1.0x), eta {g['max_eta']:.1e} vs {p['max_eta']:.1e} (goal: {want}): "
                        f"{verdict(ratio <= 1.0 and eta_ok)}")
     pipe = _rows(results, "scale", "pipeline")
-    if pipe and "failed" not in pipe[0]:
+    scale = results["parts"].get("scale", {})
+    grains = next((int(x.split()[0]) for x in [scale.get("figures", {}).get("pipeline", {})
+                   .get("title", "")] if x[:1].isdigit()), None)
+    if pipe and grains is not None and grains < 100000:
+        out.append(f"- 1e5 grains under mpiexec -n 2: **not run**; the pipeline ran at "
+                   f"{grains} grains instead (the scale section gives its figures and the "
+                   "extrapolation)")
+    elif pipe and "failed" not in pipe[0]:
         etas = [r["max_eta"] for r in pipe if r.get("max_eta") is not None]
         peak = max(r["peak_mib_rank0"] + r["peak_mib_rank1"] for r in pipe) / 1024
         worst = max(etas) if etas else float("nan")
@@ -169,6 +181,11 @@ def write(results, out: Path):
         if body.get("error"):
             lines += [f"**This part failed:** `{body['error']}`", ""]
         lines += [f"- {t}" for t in body["lines"]] + ([""] if body["lines"] else [])
+        checks = body.get("checks", [])
+        if checks:
+            bad = [c["what"] for c in checks if not c["ok"]]
+            lines += [f"Accuracy checks: {len(checks) - len(bad)} of {len(checks)} passed"
+                      + (": failed " + "; ".join(bad) if bad else "") + ".", ""]
         for name, fig in body["figures"].items():
             lines += [f"### {fig.get('title') or name}", ""]
             if fig.get("note"):

@@ -21,7 +21,8 @@ from .harness import fit_exponent, worker
 FULL = {"assembly": [1000, 3000, 10000, 30000, 100000], "lu": [1000, 3000, 10000, 30000],
         "near": [1000, 3000, 10000, 30000], "window": [1000, 3000, 10000, 30000],
         "trace": [1000, 3000, 10000], "meff": [1000, 3000, 10000]}
-QUICK = {"assembly": [300, 1000], "near": [300, 1000]}
+QUICK = {"assembly": [300, 1000], "near": [300, 1000], "window": [300, 1000],
+         "meff": [300, 1000]}
 #: frictionless throughout (the scale run's model; a frictional LU at 1e4 grains already
 #: holds 5.9e7 entries, 3.8x the frictionless one), per-task settings
 EXTRA = {"window": {"modes": 20, "damping": "proportional"}, "near": {"modes": 20},
@@ -29,7 +30,12 @@ EXTRA = {"window": {"modes": 20, "damping": "proportional"}, "near": {"modes": 2
 FRICTION = "slip"
 
 def run(ctx):
+    from granslepc.modes import accepted_error
     sizes = QUICK if ctx.quick else FULL
+    top = ctx.options.get("scaling_max")
+    if top:
+        sizes = {k: [g for g in v if g <= top] for k, v in sizes.items()}
+        ctx.say(f"sizes up to {top} grains only (--scaling-max)")
     fig = "scaling"
     ctx.figure(fig, title="time and peak memory per rank against dof (synthetic frictionless "
                "packings, contact damping)",
@@ -41,11 +47,19 @@ def run(ctx):
             for g in grains:
                 out = worker(task, ranks=ranks, timeout=600 if ctx.quick else 3600,
                              grains=g, friction=FRICTION, **EXTRA.get(task, {}))
+                ctx.check("error" not in out and task in out.get("stages", {}),
+                          f"{task} at {g} grains on {ranks} rank(s) ran: "
+                          f"{str(out.get('error', out.get(task, '')))[:300]}")
                 if "error" in out:
                     ctx.row(fig, series=f"{task}, {ranks} rank(s)", task=task, ranks=ranks,
                             grains=g, dof=None, seconds=None, peak_mib_per_rank=None,
                             failed=str(out["error"])[:200])
                     continue
+                eta = (out.get(task) or {}).get("max_eta") if isinstance(out.get(task),
+                                                                          dict) else None
+                if eta is not None:
+                    ctx.check(eta <= accepted_error(1e-10), f"{task} at {g} grains on {ranks} "
+                              f"rank(s): backward error {eta:.1e} <= {accepted_error(1e-10):.0e}")
                 stage = out["stages"].get(task)
                 if stage is None:
                     ctx.row(fig, series=f"{task}, {ranks} rank(s)", task=task, ranks=ranks,

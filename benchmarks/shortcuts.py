@@ -50,19 +50,21 @@ def run(ctx):
     def pair(label, fast, slow, exact=None, note=""):
         t_fast, a = best_of(fast, repeat)
         t_slow, b = best_of(slow, repeat)
+        for ms in (a, b):
+            _check(ctx, f"{label}, {ms.method}", ms, exact)
         row = dict(shortcut=label, seconds=t_fast, replaced_seconds=t_slow,
                    speedup=t_slow / t_fast, auto_chose=_chosen(a), method=a.method,
                    replaced_method=b.method, max_eta=_max(a.backward_error),
                    replaced_max_eta=_max(b.backward_error), note=note)
         if exact is not None:
-            row.update(max_error=_err(a, exact), replaced_max_error=_err(b, exact))
+            row.update(max_error=_err(a, exact[0]), replaced_max_error=_err(b, exact[0]))
         ctx.row(fig, **row)
         return row
 
     # 1. proportional damping
     _, p_slip = cases.case(N, "slip", "proportional")
     _ = p_slip.norms
-    exact = cases.exact_all(p_slip)
+    exact = cases.exact_all(p_slip, with_error=True)
     pair("proportional: every mode (eigh of K, M vs dense QEP)",
          lambda: solve_modes(p_slip), lambda: solve_modes(p_slip, method="dense"), exact,
          "frictionless")
@@ -70,7 +72,7 @@ def run(ctx):
     _ = p_stick.norms
     t = cases.cloud_target(p_stick)
     fu = p_stick.frequency_unit
-    exact = cases.exact_near(p_stick, t, nev)
+    exact = cases.exact_near(p_stick, t, nev, with_error=True)
     r = pair(f"proportional: {nev} modes near a target (undamped EPS vs PEP)",
              lambda: solve_modes(p_stick, nev=nev, target=t * fu),
              lambda: solve_modes(p_stick, nev=nev, target=t * fu, method="pep"), exact,
@@ -78,7 +80,7 @@ def run(ctx):
     ctx.say(f"proportional shortcut, {nev} modes of {N} frictional: {r['seconds']:.3f} s vs PEP "
             f"{r['replaced_seconds']:.3f} s ({r['speedup']:.1f}x), error against the exact "
             f"roots {r['max_error']:.1e} (PEP {r['replaced_max_error']:.1e})")
-    near = np.sort(exact.real[np.argsort(np.abs(exact - t))[:nev]])
+    near = np.sort(exact[0].real[np.argsort(np.abs(exact[0] - t))[:nev]])
     a, b = 0.5 * (near[1] + near[2]) * fu, 0.5 * (near[-3] + near[-2]) * fu
     pair("proportional: a window (undamped EPS vs marched PEP)",
          lambda: solve_modes(p_stick, window=(a, b)),
@@ -120,6 +122,21 @@ def run(ctx):
     _trajectory(ctx, N, repeat)
 
 
+def _check(ctx, what, ms, exact, tol=1e-10):
+    """Backward errors within accepted_error(tol) (where computed); against the exact
+    roots ``(values, their error bounds)``: every unflagged mode within tol plus the
+    reference's error (solve_modes' promise)."""
+    from granslepc.modes import accepted_error
+    eta = _max(ms.backward_error)
+    if eta is not None:
+        ctx.check(eta <= accepted_error(tol), f"{what}: backward error {eta:.1e} <= "
+                  f"{accepted_error(tol):.0e}")
+    if exact is not None:
+        ok, worst, bound = cases.within(ms.omega_reduced[~np.asarray(ms.flagged)], *exact, tol)
+        ctx.check(ok, f"{what}: relative error against the exact roots {worst:.1e} <= "
+                  f"{bound:.1e}")
+
+
 def _max(a):
     a = np.asarray(a, float)
     return None if a.size == 0 or np.all(np.isnan(a)) else float(np.nanmax(a))
@@ -131,14 +148,31 @@ def _trajectory(ctx, N, repeat):
     except ImportError:
         ctx.say("trajectories: granslepc.continuation is not on this commit (not measured)")
         return
+    from granslepc.modes import accepted_error
     model, prob = cases.case(N, "stick", "proportional")
-    w0 = np.sort(prob.undamped_frequencies())
-    start = [float(w0[len(w0) // 3] * prob.frequency_unit)]
-    xi_c = 2.0 / (w0[len(w0) // 3] * prob.frequency_unit)
+    w0 = cases._undamped_dense(prob)  # scipy's eigh: the exact roots' omega_0
+    k = len(w0) // 3
+    fu = prob.frequency_unit
+    start = [float(w0[k] * fu)]
+    xi_c = 2.0 / (w0[k] * fu)
     grid = np.linspace(0.05, 1.5, 20) * xi_c
     fig = "trajectory"
     t_fast, a = best_of(lambda: trace_modes(model, grid, start=start), repeat)
     t_slow, b = best_of(lambda: trace_modes(model, grid, start=start, method="mumps"), repeat)
+    # the traced branch: the Re >= 0 root below xi_c, the slow overdamped one past it,
+    # which is roots()'s first half at each xi (B(xi) = xi C, C = K / xi_model here)
+    c = prob.xi / (model.xi * fu)
+    exact = np.array([cases.roots(w0[[k]], c * x * fu)[0] for x in grid])
+    err_bound = np.array([cases.roots_error(w0[[k]], c * x * fu, prob.n, w0.max())[0]
+                          for x in grid])
     ctx.row(fig, what="one mode over 20 xi, proportional", seconds=t_fast, method=a.method,
             replaced_seconds=t_slow, replaced_method=b.method, speedup=t_slow / t_fast,
             max_difference=float(np.nanmax(np.abs(a.omega - b.omega) / np.abs(b.omega))))
+    for tr in (a, b):
+        got = np.asarray(tr.omega)[:, 0] / fu
+        err = np.abs(got - exact) / np.abs(exact)
+        ctx.check(np.all(err <= 1e-10 + err_bound), f"trajectory {tr.method}: relative error "
+                  f"against the exact roots {np.nanmax(err):.1e} <= 1e-10 + the reference's")
+        eta = float(np.nanmax(tr.backward_error))
+        ctx.check(eta <= accepted_error(1e-10), f"trajectory {tr.method}: backward error "
+                  f"{eta:.1e} <= {accepted_error(1e-10):.0e}")
