@@ -1,10 +1,14 @@
 """The proportional shortcut (B = xi K: the undamped problem and the closed-form roots),
 the "auto" rule that picks it, and eigenvalues without vectors.
 
-References: the exact roots of PHYSICS.md 5 from omega_0 known in closed form (diagonal
-problems) or from scipy's dense eigh of (K, M) (shipped packings, whose own error is
-granslepc.testing.reference_error); the quadratic problem solved without the shortcut
-(method="dense") for agreement.
+References: the exact roots of PHYSICS.md 5 (granslepc.testing.exact_proportional, not
+the code under test) from omega_0 known in closed form (diagonal problems) or from
+scipy's dense eigh of (K, M) (shipped packings). Tolerances (:func:`rel_bound`): the
+relative error of omega_0^2 that each route guarantees (SLEPc's relative residual
+criterion at accepted_error(tol) for the EPS of a Hermitian problem with M = I;
+roundoff, n eps (w0_max / w0)^2 as granslepc.testing.reference_error, for eigh, once for
+the solver and once for the reference), times the exact condition of the map omega_0 ->
+omega (large only beside critical damping), plus 64 eps.
 """
 
 import json
@@ -22,10 +26,47 @@ from granslepc.testing import EPS, exact_proportional, match, reference_error
 W0 = np.concatenate([np.linspace(0.2, 6.0, 140), [2.55, 2.55]])
 
 
-def exact_half(w0, xi):
-    """The Re omega >= 0 roots of every w0 (one per underdamped, two per overdamped)."""
-    omega, _ = prop.proportional_roots(np.asarray(w0), xi)
-    return omega
+def exact_half(w0, xi, w0_error=None):
+    """The Re omega >= 0 roots of every w0 (one per underdamped, two per overdamped).
+
+    With ``w0_error`` (the relative error of each w0, (k,)): also the bound of each
+    root's relative error, ``|d log omega / d log w0| w0_error + 64 eps``; the
+    derivative in closed form, with ``a = xi w0 / 2``: ``|s - a^2/s - 2ia|``
+    (underdamped, ``s = sqrt(1 - a^2)``, ``|omega| = w0``) and
+    ``|2a -+ (t + a^2/t)| / (a -+ t)`` (the slow and fast overdamped roots,
+    ``t = sqrt(a^2 - 1)``).
+    """
+    w0 = np.asarray(w0, float)
+    plus, minus = exact_proportional(w0, xi)
+    a = xi * w0 / 2
+    over = a > 1
+    roots = np.concatenate([plus, minus[over]])
+    if w0_error is None:
+        return roots
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.sqrt(np.abs(1 - a * a))
+        d_under = np.abs(s - a * a / s - 2j * a)
+        d_slow = np.abs(2 * a - s - a * a / s) / (a - s)
+        d_fast = np.abs(2 * a + s + a * a / s) / (a + s)
+    amp = np.concatenate([np.where(over, d_slow, d_under), d_fast[over]])
+    err = np.concatenate([w0_error, w0_error[over]])
+    return roots, amp * err + 64 * EPS
+
+
+def rel_bound(w0, xi, w0_error):
+    """Bounds of the relative errors of the roots of exact_half(w0, xi), same order."""
+    return exact_half(w0, xi, np.broadcast_to(np.asarray(w0_error, float), np.shape(w0)))[1]
+
+
+#: SLEPc's EPS at tol = 1e-10: relative residual accepted_error(tol) of omega_0^2 (M = I:
+#: the eigenvalue error is at most the residual), i.e. at most half of it in omega_0
+EPS_W0_ERROR = accepted_error(1e-10)
+
+
+def assert_close(found, exact, bound):
+    """|found - exact| <= bound |exact| per value (found already paired to exact)."""
+    err = np.abs(np.asarray(found) - exact) / np.abs(exact)
+    assert np.all(err <= bound), (err.max(), bound[np.argmax(err / bound)])
 
 
 @pytest.fixture
@@ -76,9 +117,13 @@ def _branch_samples(xi, lo, hi, top):
 def test_outside_distance_is_the_least_distance_to_every_outside_mode(xi):
     """Exact, not only a bound: between the sampled minimum and the least distance to a
     sample less the step to the next one (the branches are continuous curves, sampled
-    finely; omega_0 up to 1e6 / xi, where the slow roots are within 1e-12 of -i/xi)."""
+    finely; omega_0 up to 1e6 / xi, where the slow roots are within 1e-12 of -i/xi),
+    up to roundoff."""
     rng = np.random.default_rng(7)
     wc = 2 / xi
+    top = 1e6 / xi
+    a_top = xi * top / 2
+    tail = top / (a_top + np.sqrt((a_top - 1) * (a_top + 1))) - 1 / xi
     for _ in range(40):
         lo, hi = np.sort(rng.uniform(0, 3 * wc, 2))
         r = rng.uniform(0, 2.5 * wc)
@@ -87,45 +132,48 @@ def test_outside_distance_is_the_least_distance_to_every_outside_mode(xi):
                   exact_half([0.5 * (lo + hi)], xi)[0]):
             t = complex(abs(t.real), t.imag)
             got = prop.outside_distance(t, xi, lo, hi)
-            branches = _branch_samples(xi, lo, hi, top=1e6 / xi)
+            branches = _branch_samples(xi, lo, hi, top=top)
             sampled = min(np.abs(b - t).min() for b in branches)
             lower = min((np.minimum(np.abs(b[1:] - t), np.abs(b[:-1] - t))
                          - np.abs(np.diff(b))).min() for b in branches)
-            # roundoff of the closed forms (cancellation in |t - c| - R): 1e-10 relative
-            assert lower - 1e-10 * abs(t) <= got <= sampled + 1e-10 * abs(t)
+            # roundoff of the closed forms: eps-sized relative to the numbers they cancel
+            # (|t - c| - R, with |t - c| <= |t| + 1/xi); 64 eps of margin
+            # and the samples stop at omega_0 = top, where the slow root is still `tail`
+            # from its limit -i/xi
+            slack = 64 * EPS * (abs(t) + 1 / xi) + tail
+            assert lower - slack <= got <= sampled + slack
 
 
 @pytest.mark.parametrize("xi", [0.0, 0.3, 0.9])
 def test_sparse_route_gives_exactly_the_nearest_modes(sparse, xi):
     """Forced onto the EPS route: the nev modes nearest targets on the circle of damped
     modes, on the imaginary axis (slow and fast overdamped roots) and on the real axis are
-    exactly the nearest exact roots. Frequencies to 1e-12 (SLEPc at accepted_error(1e-10)
-    = 1e-12 and kappa ~ 1 away from critical damping)."""
+    exactly the nearest exact roots, each within :func:`rel_bound` of the EPS route."""
     p = diagonal_problem(xi)
-    exact = exact_half(W0, xi)
+    exact, bound = exact_half(W0, xi), rel_bound(W0, xi, EPS_W0_ERROR)
     targets = [exact[40] + 0.01 - 0.02j, 3.0 + 0.0j, 0.75 - 0.2j]
     if xi > 0:
         targets += [-1.3j / xi, -3.0j / xi]
     for t in targets:
         ms = solve_modes(p, nev=12, target=t)
         assert ms.method == "proportional:eps"
-        ref = exact[np.argsort(np.abs(exact - complex(abs(t.real), t.imag)))[:12]]
-        i = pair_up(ms.omega, ref)
-        np.testing.assert_allclose(ms.omega[i], ref, rtol=1e-12, atol=1e-13)
+        near = np.argsort(np.abs(exact - complex(abs(t.real), t.imag)))[:12]
+        i = pair_up(ms.omega, exact[near])
+        assert_close(ms.omega[i], exact[near], bound[near])
         assert ms.backward_error.max() <= accepted_error(1e-10)
 
 
 def test_sparse_route_windows_are_exact_and_counted(sparse):
     xi = 0.3
     p = diagonal_problem(xi)
-    exact = exact_half(W0, xi)
+    exact, bound = exact_half(W0, xi), rel_bound(W0, xi, EPS_W0_ERROR)
     for a, b in ((0.9, 1.7), (2.5, 3.4), (1.2, 4.0)):  # b >= 1/xi: one omega_0^2 interval
         ms = solve_modes(p, window=(a, b))
-        inside = exact[(exact.real >= a) & (exact.real <= b)]
+        inside = (exact.real >= a) & (exact.real <= b)
         assert ms.method == "proportional:eps"
-        assert len(ms) == len(inside) == ms.count["count"] and ms.count["method"] == "inertia"
-        i = pair_up(ms.omega, inside)
-        np.testing.assert_allclose(ms.omega[i], inside, rtol=1e-12)
+        assert len(ms) == inside.sum() == ms.count["count"] and ms.count["method"] == "inertia"
+        i = pair_up(ms.omega, exact[inside])
+        assert_close(ms.omega[i], exact[inside], bound[inside])
 
 
 def test_too_many_pairs_for_krylov_hand_over_to_eigh(monkeypatch):
@@ -133,12 +181,13 @@ def test_too_many_pairs_for_krylov_hand_over_to_eigh(monkeypatch):
     max(64, n/8) and the dense eigh answers instead, with the same exact modes."""
     monkeypatch.setattr(prop, "PROPORTIONAL_DENSE_MAX", 0)
     xi = 0.3
-    exact = exact_half(W0, xi)
+    # eigh's roundoff (the diagonal reference is exact)
+    exact, bound = exact_half(W0, xi), rel_bound(W0, xi, reference_error(W0))
     ms = solve_modes(diagonal_problem(xi), window=(1.2, 4.0))
-    inside = exact[(exact.real >= 1.2) & (exact.real <= 4.0)]
-    assert len(inside) > 64 and ms.method == "proportional:dense"
-    i = pair_up(ms.omega, inside)
-    np.testing.assert_allclose(ms.omega[i], inside, rtol=1e-12)
+    inside = (exact.real >= 1.2) & (exact.real <= 4.0)
+    assert inside.sum() > 64 and ms.method == "proportional:dense"
+    i = pair_up(ms.omega, exact[inside])
+    assert_close(ms.omega[i], exact[inside], bound[inside])
 
 
 def test_auto_picks_the_shortcut_and_says_so(shipped):
@@ -154,20 +203,18 @@ def test_auto_picks_the_shortcut_and_says_so(shipped):
     chosen = json.loads(ms.provenance)["chosen"]
     assert ms.method == "proportional:dense" and chosen["strategy"] == "proportional"
     assert "B = xi K" in chosen["rule"]
-    plus, minus = exact_proportional(w0, xi_r)
-    over = xi_r * w0 / 2 >= 1  # both roots on the imaginary axis
+    over = xi_r * w0 / 2 > 1  # both roots on the imaginary axis
     assert over.any() and not over.all()
-    half = np.concatenate([plus, minus[over]])
-    ref_err = np.concatenate([reference_error(w0), reference_error(w0)[over]])
+    # eigh's roundoff twice: the solver's and the reference's
+    half, bound = exact_half(w0, xi_r), rel_bound(w0, xi_r, 2 * reference_error(w0))
     i = match(ms.omega_reduced, half)
-    err = np.abs(ms.omega_reduced[i] - half) / np.abs(half)
-    assert np.all(err <= 1e-12 + 2 * ref_err)
+    assert_close(ms.omega_reduced[i], half, bound)
     assert ms.backward_error.max() <= accepted_error(1e-10)
+    # the quadratic problem solved densely, without the shortcut, meets its promise
+    # (kappa eta <= tol) against the same exact roots
     qep = solve_modes(p, method="dense")
-    j, k = match(ms.omega, qep.omega), np.arange(len(qep))
-    # both within their first-order bounds of the truth
-    bound = ms.error_bound[j] + qep.error_bound[k] + 64 * EPS
-    assert np.all(np.abs(ms.omega[j] - qep.omega[k]) <= 4 * bound * np.abs(qep.omega[k]))
+    j = match(qep.omega_reduced, half)
+    assert_close(qep.omega_reduced[j], half, bound + 1e-10)
     contact = solve_modes(shipped.problem(14, "stick", "contact", 2e-7))
     assert json.loads(contact.provenance)["chosen"]["strategy"] == "dense"
 
@@ -180,11 +227,16 @@ def test_eigenvalues_alone_say_that_no_backward_error_was_computed(shipped, damp
     assert alone.vectors is None and len(alone) == len(full)
     assert np.all(np.isnan(alone.backward_error)) and np.all(np.isnan(alone.condition))
     assert "not computed" in json.loads(alone.provenance)["backward_error"]
-    # the same eigenvalues, within the first-order bound of the pairs with vectors (the
-    # eigenvalue-only paths round differently)
     i = match(alone.omega, full.omega)
-    tol = 4 * full.error_bound + 64 * EPS
-    assert np.all(np.abs(alone.omega[i] - full.omega) <= tol * np.abs(full.omega))
+    if damping == "proportional":  # both against the exact roots (eigh's roundoff twice)
+        w0 = shipped.undamped(14, "stick")
+        half = exact_half(w0, p.xi)
+        bound = rel_bound(w0, p.xi, 2 * reference_error(w0))
+        j = match(alone.omega_reduced, half)
+        assert_close(alone.omega_reduced[j], half, bound)
+    # the same eigenvalues as with vectors, both within what solve_modes promises at
+    # tol = 1e-10 (kappa eta <= tol; the eigenvalue-only paths round differently)
+    assert_close(alone.omega[i], full.omega, np.full(len(full), 2e-10))
 
 
 @pytest.mark.slow
@@ -196,16 +248,15 @@ def test_shipped_n400_through_the_sparse_route(shipped):
     p = shipped.problem(400, "slip", "proportional",
                         xi_r * shipped.problem(400, "slip").model.time_unit)
     exact = exact_half(w0, xi_r)
+    # the EPS's error and the reference's (eigh) roundoff
+    bound = rel_bound(w0, xi_r, EPS_W0_ERROR + reference_error(w0))
     fu = p.frequency_unit
     t = 0.5 * (exact[600] + exact[601])
     ms = solve_modes(p, nev=20, target=t * fu)
     assert ms.method == "proportional:eps"
-    ref = exact[np.argsort(np.abs(exact - t))[:20]]
-    i = match(ms.omega_reduced, ref)
-    src = np.argsort(np.abs(exact - t))[:20]
-    ref_err = reference_error(w0)[src]
-    np.testing.assert_array_less(np.abs(ms.omega_reduced[i] - ref) / np.abs(ref),
-                                 1e-12 + 2 * ref_err)
+    near = np.argsort(np.abs(exact - t))[:20]
+    i = match(ms.omega_reduced, exact[near])
+    assert_close(ms.omega_reduced[i], exact[near], bound[near])
     a, b = exact[300].real, exact[330].real
     win = solve_modes(p, window=(a * fu * 1.0001, b * fu * 0.9999))
     inside = exact[(exact.real >= a * 1.0001) & (exact.real <= b * 0.9999)]
@@ -217,12 +268,12 @@ def test_sparse_route_under_mpi(sparse, comm):
     """Distributed rows: every rank gets the same modes, the exact nearest ones."""
     xi = 0.3
     p = diagonal_problem(xi, comm=comm)
-    exact = exact_half(W0, xi)
+    exact, bound = exact_half(W0, xi), rel_bound(W0, xi, EPS_W0_ERROR)
     t = exact[70] + 0.005
     ms = solve_modes(p, nev=10, target=t)
-    ref = exact[np.argsort(np.abs(exact - t))[:10]]
-    i = pair_up(ms.omega, ref)
-    np.testing.assert_allclose(ms.omega[i], ref, rtol=1e-12)
+    near = np.argsort(np.abs(exact - t))[:10]
+    i = pair_up(ms.omega, exact[near])
+    assert_close(ms.omega[i], exact[near], bound[near])
     every = comm.allgather(ms.omega)
     assert all(np.array_equal(every[0], w) for w in every)
     win = solve_modes(p, window=(1.0, 2.0))
