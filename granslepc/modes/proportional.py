@@ -152,11 +152,12 @@ def outside_distance(t, xi, lo, hi):
 
     def fast(w):
         a = 0.5 * xi * w
-        return np.inf if w == np.inf else w * (a + np.sqrt((a - 1) * (a + 1)))
+        # (a - 1)(a + 1) may round below 0 at w = 2/xi exactly
+        return np.inf if w == np.inf else w * (a + np.sqrt(max((a - 1) * (a + 1), 0.0)))
 
     def slow(w):
         a = 0.5 * xi * w
-        return 1.0 / xi if w == np.inf else w / (a + np.sqrt((a - 1) * (a + 1)))
+        return 1.0 / xi if w == np.inf else w / (a + np.sqrt(max((a - 1) * (a + 1), 0.0)))
 
     for p, q in ((0.0, min(lo, wc)), (max(hi, 0.0), wc)):  # underdamped ranges
         if p <= q:
