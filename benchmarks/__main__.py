@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import sys
 import time
 import traceback
@@ -35,19 +36,35 @@ def main(argv=None):
                     "(default 100000; quick: 300)")
     ap.add_argument("--scaling-max", type=int, help="largest packing (grains) of the scaling "
                     "part (default: every size of its table)")
+    ap.add_argument("--scale-result", type=Path, help="the scale part reads the output of "
+                    "a pipeline worker run before (python -m benchmarks.worker pipeline ...) "
+                    "from this file instead of starting one")
+    ap.add_argument("--scale-note", default="", help="how that run was made (for the report)")
+    ap.add_argument("--add", action="store_true", help="keep the parts of OUT's results.json "
+                    "and add (or replace) the ones run now")
+    ap.add_argument("--as", dest="as_name", help="with --add and one part: store it under "
+                    "this name (e.g. a second scale run beside the first)")
     args = ap.parse_args(argv)
     out = args.out or harness.ROOT / "benchmarks" / "results" / ("quick" if args.quick else "")
     parts = args.parts or (QUICK_PARTS if args.quick else PARTS)
-    results = {"command": "python -m benchmarks " + " ".join(argv if argv is not None
-                                                              else sys.argv[1:]),
-               "quick": args.quick, "machine": harness.machine(), "parts": {}}
+    command = "python -m benchmarks " + " ".join(argv if argv is not None else sys.argv[1:])
+    if args.add and (out / "results.json").exists():
+        results = json.loads((out / "results.json").read_text())
+        results.setdefault("added", []).append({"command": command,
+                                                "machine": harness.machine()})
+    else:
+        results = {"command": command, "quick": args.quick, "machine": harness.machine(),
+                   "parts": {}}
+    previous = results.get("seconds", 0.0)
     start = time.perf_counter()
     failed = False
     for name in parts:
         mod = importlib.import_module(f"benchmarks.{name}")
         ctx = harness.Context(quick=args.quick, part=name,
                               options={"scale_grains": args.scale_grains,
-                                       "scaling_max": args.scaling_max})
+                                       "scaling_max": args.scaling_max,
+                                       "scale_result": args.scale_result,
+                                       "scale_note": args.scale_note})
         ctx.results = results
         print(f"== {name} (load {harness.load():.2f})", flush=True)
         body = {"doc": (mod.__doc__ or "").strip(), "load": [harness.load()]}
@@ -67,8 +84,8 @@ def main(argv=None):
                     text=getattr(ctx, "text", ""),
                     figures={k: vars(f) for k, f in ctx.figures.items()})
         body["load"].append(harness.load())
-        results["parts"][name] = body
-        results["seconds"] = time.perf_counter() - start
+        results["parts"][args.as_name if args.add and args.as_name else name] = body
+        results["seconds"] = previous + time.perf_counter() - start
         harness.write(results, out)  # after every part: an interrupted run keeps its figures
     report.write(results, out)
     print(f"wrote {out / 'report.md'} ({results['seconds']:.0f} s)")

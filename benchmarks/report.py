@@ -90,7 +90,7 @@ def goals(results):
     out = []
 
     def verdict(ok):
-        return "**met**" if ok else "**missed**"
+        return "**met**" if ok else "**not met**"
 
     quick = results.get("quick")
     case = "N = 14 (quick run: the goals are set for N = 400)" if quick else "N = 400"
@@ -138,10 +138,13 @@ def goals(results):
                        f"the paper's state-space eig {p['seconds']:.2f} s = {ratio:.2f}x (goal "
                        f"<= 1.0x), eta {g['max_eta']:.1e} vs {p['max_eta']:.1e} (goal: {want}): "
                        f"{verdict(ratio <= 1.0 and eta_ok)}")
-    pipe = _rows(results, "scale", "pipeline")
-    scale = results["parts"].get("scale", {})
-    grains = next((int(x.split()[0]) for x in [scale.get("figures", {}).get("pipeline", {})
-                   .get("title", "")] if x[:1].isdigit()), None)
+    # the largest pipeline run among the scale parts
+    runs = []
+    for name, body in results["parts"].items():
+        fig = body.get("figures", {}).get("pipeline") if name.startswith("scale") else None
+        if fig and fig.get("title", "")[:1].isdigit():
+            runs.append((int(fig["title"].split()[0]), fig["rows"]))
+    grains, pipe = max(runs, key=lambda r: r[0]) if runs else (None, [])
     if pipe and grains is not None and grains < 100000:
         out.append(f"- 1e5 grains under mpiexec -n 2: **not run**; the pipeline ran at "
                    f"{grains} grains instead (the scale section gives its figures and the "
@@ -150,11 +153,15 @@ def goals(results):
         etas = [r["max_eta"] for r in pipe if r.get("max_eta") is not None]
         peak = max(r["peak_mib_rank0"] + r["peak_mib_rank1"] for r in pipe) / 1024
         worst = max(etas) if etas else float("nan")
-        out.append(f"- 1e5 grains under mpiexec -n 2: completed; largest peak (both ranks) "
+        total = sum(r["seconds"] for r in pipe if r.get("seconds") is not None)
+        stages = ", ".join(f"{r['stage']} {r['seconds']:.0f} s" for r in pipe)
+        out.append(f"- 1e5 grains under mpiexec -n 2: completed in {total / 60:.1f} min "
+                   f"({stages}); "
+                   f"largest peak (both ranks) "
                    f"{peak:.1f} GiB (goal <= 24 GiB), largest backward error {worst:.1e} "
                    f"(goal <= 1e-10): {verdict(peak <= 24 and bool(etas) and worst <= 1e-10)}")
     elif pipe:
-        out.append(f"- 1e5 grains under mpiexec -n 2: **missed** ({pipe[0]['failed']})")
+        out.append(f"- 1e5 grains under mpiexec -n 2: **not met** ({pipe[0]['failed']})")
     return out
 
 

@@ -27,6 +27,8 @@ pair's backward error. The estimate for 1e6 grains multiplies each stage by
 
 from __future__ import annotations
 
+import json
+
 from .harness import worker
 
 GRAINS = 100000
@@ -44,7 +46,16 @@ def run(ctx, grains=None):
                 meff_method="modal")
     fig = "pipeline"
     ctx.figure(fig, title=f"{grains} grains through the pipeline under mpiexec -n 2")
-    out = worker("pipeline", ranks=2, timeout=4 * 3600, **args)
+    if ctx.options.get("scale_result"):  # measured before, by a worker of its own
+        path = ctx.options["scale_result"]
+        out = next(json.loads(line) for line in reversed(path.read_text().splitlines())
+                   if line.startswith("{"))
+        grains = out["grains"]
+        ctx.figure(fig, title=f"{grains} grains through the pipeline under mpiexec -n 2")
+        ctx.say(f"measured by a separate worker process, not by this command: "
+                f"{ctx.options.get('scale_note') or path}")
+    else:
+        out = worker("pipeline", ranks=2, timeout=4 * 3600, **args)
     ctx.check("error" not in out, f"the pipeline at {grains} grains ran: "
               f"{str(out.get('error', ''))[:300]}")
     if "error" in out:
