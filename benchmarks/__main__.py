@@ -36,6 +36,8 @@ def main(argv=None):
                     "(default 100000; quick: 300)")
     ap.add_argument("--scaling-max", type=int, help="largest packing (grains) of the scaling "
                     "part (default: every size of its table)")
+    ap.add_argument("--scaling-cap", action="append", default=[], metavar="TASK=GRAINS",
+                    help="largest packing of one scaling task (repeatable), e.g. trace=3000")
     ap.add_argument("--scale-result", type=Path, help="the scale part reads the output of "
                     "a pipeline worker run before (python -m benchmarks.worker pipeline ...) "
                     "from this file instead of starting one")
@@ -63,6 +65,7 @@ def main(argv=None):
         ctx = harness.Context(quick=args.quick, part=name,
                               options={"scale_grains": args.scale_grains,
                                        "scaling_max": args.scaling_max,
+                                       "scaling_caps": dict(_cap(c) for c in args.scaling_cap),
                                        "scale_result": args.scale_result,
                                        "scale_note": args.scale_note})
         ctx.results = results
@@ -90,6 +93,11 @@ def main(argv=None):
     report.write(results, out)
     print(f"wrote {out / 'report.md'} ({results['seconds']:.0f} s)")
     return 1 if failed else 0
+
+
+def _cap(text):
+    task, _, grains = text.partition("=")
+    return task, int(grains)
 
 
 if __name__ == "__main__":

@@ -36,6 +36,9 @@ def run(ctx):
     if top:
         sizes = {k: [g for g in v if g <= top] for k, v in sizes.items()}
         ctx.say(f"sizes up to {top} grains only (--scaling-max)")
+    for task, cap in (ctx.options.get("scaling_caps") or {}).items():
+        sizes = {**sizes, task: [g for g in sizes.get(task, []) if g <= cap]}
+        ctx.say(f"{task}: sizes up to {cap} grains only (--scaling-cap)")
     fig = "scaling"
     ctx.figure(fig, title="time and peak memory per rank against dof (synthetic frictionless "
                "packings, contact damping)",
