@@ -181,6 +181,16 @@ def write(results, out: Path):
     g = goals(results)
     if g:
         lines += ["## Goals", ""] + g + [""]
+    if not results.get("quick"):
+        from .__main__ import PARTS
+        left = [p for p in PARTS if p not in results["parts"]]
+        if left:
+            lines += [f"Not run in this report: {', '.join(left)} (`python -m benchmarks "
+                      f"--parts {' '.join(left)}`).", ""]
+    for extra in results.get("added", []):
+        lines += [f"Added to it: `{extra['command']}`, {extra['machine']['date_utc']} UTC, "
+                  f"commit {extra['machine']['commit']}, load "
+                  f"{extra['machine']['load_1_5_15']} at its start.", ""]
     for part, body in results["parts"].items():
         lines += [f"## {part}", "", body.get("doc", ""), "",
                   f"{body['seconds']:.0f} s, load {body['load'][0]:.2f} -> "
