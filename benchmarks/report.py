@@ -89,8 +89,14 @@ def goals(results):
     """The issue's goals, each with the measured figures and met / missed / not measured."""
     out = []
 
-    def verdict(ok):
-        return "**met**" if ok else "**not met**"
+    def verdict(ok=True, **parts):
+        """met / not met (``ok`` and every part), and which part failed."""
+        ok = ok and all(parts.values())
+        text = "**met**" if ok else "**not met**"
+        if parts and not ok:
+            text += " (" + ", ".join(f"{k.replace('_', ' ')} {'met' if v else 'not met'}"
+                                     for k, v in parts.items()) + ")"
+        return text
 
     quick = results.get("quick")
     case = "N = 14 (quick run: the goals are set for N = 400)" if quick else "N = 400"
@@ -103,7 +109,7 @@ def goals(results):
                    f"{r['seconds']:.3f} s "
                    f"vs the PEP {r['replaced_seconds']:.3f} s = {r['speedup']:.1f}x (goal >= "
                    f"20x), error against the exact roots {r['max_error']:.1e} (goal <= 1e-12): "
-                   f"{verdict(r['speedup'] >= 20 and r['max_error'] <= 1e-12)}")
+                   f"{verdict(speed=r['speedup'] >= 20, error=r['max_error'] <= 1e-12)}")
     nt = {r["method"]: r for r in _rows(results, "peers", "near_target")}
     if nt.get("granslepc PEP, tol 1e-10", {}).get("seconds"):
         g, arp = nt["granslepc PEP, tol 1e-10"], nt["ARPACK eigs, splu of P(sigma)"]
@@ -112,18 +118,18 @@ def goals(results):
         text = "tol 1e-10" if best is g else "SLEPc tol 1e-14"
         speed = arp["seconds"] / best["seconds"]
         book = nt["ARPACK eigs, splu of A - sigma E"]["seconds"] / best["seconds"]
-        ok = speed >= 3 and best["max_eta"] <= arp["max_eta"]
+        parts = dict(speed=speed >= 3, equal_backward_error=best["max_eta"] <= arp["max_eta"])
         out.append(f"- {nev} modes near a target, {case} frictional, against ARPACK "
                    f"shift-invert (P(sigma) LU): granslepc ({text}) {best['seconds']:.2f} s at "
                    f"eta {best['max_eta']:.1e}, ARPACK {arp['seconds']:.2f} s at eta "
                    f"{arp['max_eta']:.1e}: {speed:.1f}x (goal >= 3x at equal backward "
-                   f"error): {verdict(ok)}; against the textbook 2n LU: {book:.1f}x")
+                   f"error): {verdict(**parts)}; against the textbook 2n LU: {book:.1f}x")
         plain = nt["plain slepc4py PEP, SLEPc defaults"]
         ratio, gain = g["seconds"] / plain["seconds"], plain["max_eta"] / g["max_eta"]
         out.append(f"- Same request against a plain slepc4py PEP: granslepc {g['seconds']:.2f} s "
                    f"= {ratio:.2f}x its {plain['seconds']:.2f} s (goal <= 1.2x), eta "
                    f"{g['max_eta']:.1e} vs {plain['max_eta']:.1e} = {gain:.0f}x smaller (goal "
-                   f">= 100x): {verdict(ratio <= 1.2 and gain >= 100)}")
+                   f">= 100x): {verdict(time=ratio <= 1.2, backward_error=gain >= 100)}")
     am = _rows(results, "peers", "all_modes")
     for units in ("reduced", "SI"):
         rs = {r["method"]: r for r in am if r["units"] == units}
@@ -137,7 +143,7 @@ def goals(results):
                        f"{units} units: granslepc dense {g['seconds']:.2f} s vs "
                        f"the paper's state-space eig {p['seconds']:.2f} s = {ratio:.2f}x (goal "
                        f"<= 1.0x), eta {g['max_eta']:.1e} vs {p['max_eta']:.1e} (goal: {want}): "
-                       f"{verdict(ratio <= 1.0 and eta_ok)}")
+                       f"{verdict(time=ratio <= 1.0, backward_error=eta_ok)}")
     # the largest pipeline run among the scale parts
     runs = []
     for name, body in results["parts"].items():
