@@ -46,6 +46,9 @@ def main(argv=None):
                     "and add (or replace) the ones run now")
     ap.add_argument("--as", dest="as_name", help="with --add and one part: store it under "
                     "this name (e.g. a second scale run beside the first)")
+    ap.add_argument("--note", action="append", default=[], help="with --add: a line for the "
+                    "report's notes (a measurement made outside the suite, what was not run); "
+                    "with no --parts, only the notes are added")
     args = ap.parse_args(argv)
     out = args.out or harness.ROOT / "benchmarks" / "results" / ("quick" if args.quick else "")
     parts = args.parts or (QUICK_PARTS if args.quick else PARTS)
@@ -58,6 +61,10 @@ def main(argv=None):
         results = {"command": command, "quick": args.quick, "machine": harness.machine(),
                    "parts": {}}
     previous = results.get("seconds", 0.0)
+    if args.add:
+        results.setdefault("notes", []).extend(args.note)
+        if args.note and not args.parts:
+            parts = []
     start = time.perf_counter()
     failed = False
     for name in parts:

@@ -193,6 +193,8 @@ def write(results, out: Path):
         if left:
             lines += [f"Not run in this report: {', '.join(left)} (`python -m benchmarks "
                       f"--parts {' '.join(left)}`).", ""]
+    if results.get("notes"):
+        lines += ["## Notes", ""] + [f"- {n}" for n in results["notes"]] + [""]
     for extra in results.get("added", []):
         lines += [f"Added to it: `{extra['command']}`, {extra['machine']['date_utc']} UTC, "
                   f"commit {extra['machine']['commit']}, load "
