@@ -55,8 +55,9 @@ def main(argv=None):
     command = "python -m benchmarks " + " ".join(argv if argv is not None else sys.argv[1:])
     if args.add and (out / "results.json").exists():
         results = json.loads((out / "results.json").read_text())
-        results.setdefault("added", []).append({"command": command,
-                                                "machine": harness.machine()})
+        if args.parts:  # (notes alone measure nothing)
+            results.setdefault("added", []).append({"command": command,
+                                                    "machine": harness.machine()})
     else:
         results = {"command": command, "quick": args.quick, "machine": harness.machine(),
                    "parts": {}}

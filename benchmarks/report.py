@@ -152,9 +152,10 @@ def goals(results):
             runs.append((int(fig["title"].split()[0]), fig["rows"]))
     grains, pipe = max(runs, key=lambda r: r[0]) if runs else (None, [])
     if pipe and grains is not None and grains < 100000:
-        out.append(f"- 1e5 grains under mpiexec -n 2: **not run**; the pipeline ran at "
-                   f"{grains} grains instead (the scale section gives its figures and the "
-                   "extrapolation)")
+        out.append(f"- 1e5 grains under mpiexec -n 2: **not met**, the pipeline was not "
+                   f"completed at 1e5 grains in this report; it ran at {grains} grains "
+                   "instead (the scale section gives its figures and the extrapolation; the "
+                   "notes say what was measured at 1e5)")
     elif pipe and "failed" not in pipe[0]:
         etas = [r["max_eta"] for r in pipe if r.get("max_eta") is not None]
         peak = max(r["peak_mib_rank0"] + r["peak_mib_rank1"] for r in pipe) / 1024
