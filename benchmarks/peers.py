@@ -10,7 +10,8 @@
    - ``scipy.linalg.eig`` (QZ) on the real companion pencil ``([[0, I], [-K, -B]],
      diag(I, M))`` (full run only: minutes);
    - granslepc: ``solve_modes(problem, method="dense")`` (its time includes the
-     problem's norms, every backward error and refinement), and with ``vectors=False``.
+     problem's norms, every backward error and refinement), and eigenvalues alone
+     (``vectors=False, errors=False``).
 
 2. The nev = 50 modes nearest a target on the cloud of damped modes (N = 400
    frictional, n = 2400; quick: N = 14, nev = 10), contact damping:
@@ -75,7 +76,7 @@ def all_modes(ctx):
 
         def gs(vectors, si=si):
             p = _fresh(model, si)
-            return solve_modes(p, method="dense", vectors=vectors)
+            return solve_modes(p, method="dense", vectors=vectors, errors=vectors)
 
         sec, ms = best_of(lambda: gs(True), repeat)
         rows["granslepc dense"] = (sec, float(ms.backward_error.max()), len(ms))

@@ -8,7 +8,8 @@ Full run on the shipped N = 400 packing (quick: N = 14):
    undamped eigh against the quadratic problem solved densely; the 50 modes nearest a
    target (frictional) by the undamped EPS against the PEP, error against the exact roots
    (omega_0 from scipy's eigh); a window against the marched PEP;
-2. eigenvalues alone (``vectors=False``) against eigenpairs: the dense path (contact
+2. eigenvalues alone (``vectors=False, errors=False``) against eigenpairs: the dense path
+   (contact
    damping) and the proportional one;
 3. a window or nev modes instead of every mode (contact damping, frictionless);
 4. frictionless (3 dof per grain) instead of frictional (6): the same 50-mode request;
@@ -90,10 +91,10 @@ def run(ctx):
     _, c_slip = cases.case(N, "slip", "contact")
     _ = c_slip.norms
     pair("eigenvalues alone: dense, contact damping",
-         lambda: solve_modes(c_slip, vectors=False), lambda: solve_modes(c_slip),
+         lambda: solve_modes(c_slip, vectors=False, errors=False), lambda: solve_modes(c_slip),
          None, "backward errors not computed (NaN) for the values-only run")
     pair("eigenvalues alone: proportional, every mode",
-         lambda: solve_modes(p_slip, vectors=False), lambda: solve_modes(p_slip),
+         lambda: solve_modes(p_slip, vectors=False, errors=False), lambda: solve_modes(p_slip),
          None, "backward errors not computed (NaN) for the values-only run")
 
     # 3. a window or nev instead of every mode
@@ -102,7 +103,7 @@ def run(ctx):
     pair(f"{nev} modes near a target instead of every mode (contact)",
          lambda: solve_modes(c_slip, nev=nev, target=tc * fuc),
          lambda: solve_modes(c_slip, method="dense"), None, "frictionless")
-    every = solve_modes(c_slip, method="dense", vectors=False).omega_reduced
+    every = solve_modes(c_slip, method="dense", vectors=False, errors=False).omega_reduced
     inwin = np.sort(every.real[np.argsort(np.abs(every - tc))[:nev // 2]])
     wa, wb = 0.5 * (inwin[0] + inwin[1]) * fuc, 0.5 * (inwin[-2] + inwin[-1]) * fuc
     pair("a window instead of every mode (contact, marched PEP + contour count)",
