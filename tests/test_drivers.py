@@ -103,6 +103,12 @@ def assert_same_results(a, b, rtol):
             if k in ("backward_error", "partner_backward_error"):
                 for d in (x, y):
                     eta = d[k][np.isfinite(d[k])]
+                    if eta.size == 0:
+                        # none finite: eigenvalues alone (errors=False, which the
+                        # provenance says) or a partner branch that was never reached
+                        assert k == "partner_backward_error" \
+                            or "not computed" in str(d.get("provenance")), (u, k)
+                        continue
                     assert eta.max() <= max(d["tol"] / 100, 64 * np.finfo(float).eps), (u, k)
             elif k == "condition" or k == "provenance":
                 continue
