@@ -20,6 +20,7 @@ from ._version import __version__
 from .errors import (
     AccuracyError,
     CatalogError,
+    ContinuationWarning,
     ConvergenceError,
     GranslepcError,
     InputError,
@@ -52,7 +53,7 @@ _LAZY = {
 
 __all__ = ["__version__", "data", "Grains", "Packing", "GranslepcError", "InputError",
            "PackingFileError", "CatalogError", "PetscBuildError", "ConvergenceError",
-           "AccuracyError",
+           "AccuracyError", "ContinuationWarning",
            *_LAZY]
 
 

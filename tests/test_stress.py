@@ -34,7 +34,8 @@ EPS = np.finfo(float).eps
 BOUND_FACTOR = 10.0
 HEAVY = "granslepc.modes: the dense path misses the backward error of the slow overdamped " \
         "roots (a cluster near -i/xi) at xi >= 300 xi_c (AccuracyError; with " \
-        "on_inaccurate='flag' 11 of 84 roots are dropped at 1e3 xi_c)"
+        "on_inaccurate='flag' 15 roots are flagged at 300 xi_c, and at 1e3 xi_c 24 " \
+        "are flagged and the full set holds 82 of the 84)"
 
 
 # ----------------------------------------------------------------------------- helpers
