@@ -26,39 +26,16 @@ Things to try: ``--friction slip`` (3 dof per grain), ``--damping proportional``
 from __future__ import annotations
 
 import argparse
-import ctypes
-import gc
 import time
 
 import numpy as np
 import scipy.sparse as sp
+from harness import reset_peak, status_bytes  # this script's directory is on sys.path
 from mpi4py import MPI
 
 from granslepc._petsc import PETSc
 from granslepc.model import Damping, LinearModel
 from granslepc.testing import synthetic_packing
-
-
-def _status(key):
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith(key):
-                return int(line.split()[1]) * 1024
-    return 0
-
-
-def _reset_peak():
-    """Return freed heap memory to the system, then reset VmHWM to the current RSS."""
-    gc.collect()
-    try:
-        ctypes.CDLL("libc.so.6").malloc_trim(0)
-    except OSError:
-        pass
-    try:
-        with open("/proc/self/clear_refs", "w") as fh:
-            fh.write("5")
-    except OSError:
-        pass
 
 
 def _csr_bytes(A):
@@ -72,14 +49,14 @@ def _csr_bytes(A):
 def run(n_grains, friction, damping, comm):
     packing = synthetic_packing(n_grains, seed=1).packing
     comm.Barrier()
-    _reset_peak()
-    rss0 = _status("VmRSS")
+    reset_peak()
+    rss0 = status_bytes("VmRSS")
     t0 = time.perf_counter()
     model = LinearModel.from_packing(packing, friction=friction,
                                      damping=Damping(damping, 1e-4), comm=PETSc.COMM_WORLD)
     comm.Barrier()
     elapsed = time.perf_counter() - t0
-    peak = _status("VmHWM") - rss0
+    peak = status_bytes("VmHWM") - rss0
     kb, nnz = _csr_bytes(model.K)
     cb = _csr_bytes(model.C)[0] if model.C is not model.K else 0
     storage = kb + cb + _csr_bytes(model.M)[0]

@@ -38,6 +38,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from . import cases
+from .bench_modes import companion, companion_inverse
 from .harness import best_of
 
 
@@ -133,29 +134,6 @@ def _check_against(ctx, what, ms, reference, reference_error, tol=1e-10):
     ok, worst, bound = cases.within(omega, rz, rerr, tol)
     ctx.check(ok, f"{what}: relative error against the reference {worst:.1e} <= {bound:.1e} "
               "(tol + the reference's own error)")
-
-
-def companion(M, B, K):
-    """omega-form companion pencil ``w E - A``, ``A = [[-iB, K], [I, 0]]``, ``E = diag(M, I)``."""
-    n = M.shape[0]
-    eye = sp.eye(n, format="csr")
-    return (sp.bmat([[-1j * B, K], [eye, None]], format="csc"),
-            sp.bmat([[M, None], [None, eye]], format="csc"))
-
-
-def companion_inverse(M, B, K, sigma):
-    """``(A - sigma E)^-1`` of :func:`companion` through one splu of P(sigma) (block
-    elimination: ``y2 = -P^-1 (r1 + (iB + sigma M) r2)``, ``y1 = r2 + sigma y2``)."""
-    n = M.shape[0]
-    lu = spla.splu(sp.csc_matrix(sigma * sigma * M + 1j * sigma * B - K))
-    C = (1j * B + sigma * M).tocsr()
-
-    def apply(r):
-        r = np.asarray(r).ravel()
-        y2 = -lu.solve(r[:n] + C @ r[n:])
-        return np.concatenate([r[n:] + sigma * y2, y2])
-
-    return spla.LinearOperator((2 * n, 2 * n), matvec=apply, dtype=complex)
 
 
 def plain_pep(prob, nev, target):
