@@ -1031,7 +1031,8 @@ class ModeTracer:
                 except ConvergenceError as exc:
                     if main.passed is None:
                         raise  # before xi_c: the mode itself is lost
-                    going["branch"] = self._ended(omega0, "branch", g, exc)
+                    self._ended(omega0, "branch", g, exc)
+                    going["branch"] = False
                     if partner is None:  # lost in the same step that passed xi_c
                         res.xi_c, res.omega_c = main.passed.xi, main.passed.omega
                         partner = _Walker("complex", -1, None, ep=main.passed, slot="partner")
@@ -1044,15 +1045,16 @@ class ModeTracer:
                 try:
                     pair, _ = self._walk(partner, g)
                 except ConvergenceError as exc:
-                    going["partner"] = self._ended(omega0, "partner", g, exc)
+                    self._ended(omega0, "partner", g, exc)
+                    going["partner"] = False
                 else:
                     res.partner[i], res.partner_eta[i] = partner.value(pair), pair.eta
         res.steps, res.fallbacks = self.steps - steps0, self.fallbacks - fall0
         res.exceptional_points = self.folds - folds0
         return res
 
-    def _ended(self, omega0, which, xi, exc) -> bool:
-        """Warn that a branch past xi_c stops at xi (its later points stay NaN); False.
+    def _ended(self, omega0, which, xi, exc):
+        """Warn that a branch past xi_c stops at xi (its later points stay NaN).
 
         Past the critical damping the overdamped branches of different modes can
         meet again (contact damping); where the continuation cannot get through
@@ -1063,7 +1065,6 @@ class ModeTracer:
             f"{'traced branch' if which == 'branch' else 'partner branch'} past xi_c ends "
             f"before xi = {self._si_xi(xi):.6g} s, its later points are NaN ({exc})",
             ContinuationWarning, stacklevel=3)
-        return False
 
     def destroy(self):
         """Free the eigensolver of the fallback."""
