@@ -552,7 +552,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--pressure-pa", type=_positive(), default=5e3,
                    help="confining pressure of the jammed state, Pa (default 5e3)")
     s.add_argument("--polydispersity", type=_nonnegative, default=0.0,
-                   help="radii uniform in R (1 +- p), 0 <= p < 0.5 (default 0)")
+                   help="radii uniform in R (1 +- p), 0 <= p < 0.9: radius ratio "
+                        "(1 + p) / (1 - p), e.g. 0.818 for 1:10 (default 0)")
     s.add_argument("--progress-interval", type=_nonnegative, default=0.5, metavar="SECONDS",
                    help="minimum time between progress updates (default 0.5)")
 

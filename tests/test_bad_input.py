@@ -273,8 +273,8 @@ API = [
         InputError, r"poisson_ratio must lie in \(-1, 0.5\)"),
     Bad("generate_packing: negative friction", lambda files, out: generate_packing(5, 1, mu=-1),
         InputError, r"mu must be a number >= 0"),
-    Bad("generate_packing: polydispersity 0.7", lambda files, out:
-        generate_packing(5, 1, polydispersity=0.7), InputError, r"polydispersity must be below"),
+    Bad("generate_packing: polydispersity 0.9", lambda files, out:
+        generate_packing(5, 1, polydispersity=0.9), InputError, r"polydispersity must be below"),
     Bad("ProtocolSettings: insertion fraction 0.6", lambda files, out:
         ProtocolSettings(initial_packing_fraction=0.6), InputError, r"below 0.45"),
     Bad("from_matrices: M not positive definite", lambda files, out:

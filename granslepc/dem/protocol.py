@@ -47,6 +47,11 @@ __all__ = ["generate_packing", "ProtocolSettings"]
 log = logging.getLogger(__name__)
 
 _PHI_J = 0.64  # random close packing, used to size the box
+_MAX_POLYDISPERSITY = 0.9  # radius ratio (1 + p) / (1 - p) < 19
+# A sphere smaller than this fraction of its neighbours passes between three of them
+# touching (the inscribed radius of the throat, 2 / sqrt(3) - 1): below this radius ratio a
+# rough wall of grains leaks.
+_THROAT = 2.0 / math.sqrt(3.0) - 1.0
 _PAPER_GRAINS = Grains()  # frozen: a safe default argument
 
 
@@ -122,7 +127,10 @@ def generate_packing(n_grains: int, seed: int, grains: Grains = _PAPER_GRAINS, *
     grains : Grains
         Material; ``grains.radius`` is the mean radius R in m.
     polydispersity : float
-        Radii uniform in [R (1 - p), R (1 + p)], 0 <= p < 0.5.
+        Radii uniform in [R (1 - p), R (1 + p)], 0 <= p < 0.9: the radius ratio of the
+        distribution is (1 + p) / (1 - p), e.g. p = 9/11 for 1:10. Above 1:6.46
+        (p > 0.732) the smallest grains pass through the gaps of the rough wall;
+        the wall then also gets a floor (see Notes).
     target_pressure : float
         Confining pressure of the frictionless jammed state, Pa; must lie in
         [1e-9, 1e-3] E* (smaller ones cannot be resolved by the compression,
@@ -149,6 +157,19 @@ def generate_packing(n_grains: int, seed: int, grains: Grains = _PAPER_GRAINS, *
         ``max_unbalanced_fresh``, a fresh perfect-stick Simulation of the saved
         positions) and the granslepc version.
 
+    Notes
+    -----
+    The bottom wall is made of the grains cutting the plane z = 0 of the jammed
+    periodic cell (a rough wall). Between three touching spheres of radius R
+    passes any sphere of radius below (2/sqrt(3) - 1) R = 0.155 R, so when the
+    smallest radius is below 0.155 times the largest, small grains would fall
+    through the rough wall under gravity. The wall then also gets a floor
+    beneath it: a square lattice of touching fixed grains of radius
+    r_f <= r_min, commensurate with the periodic box, whose holes pass only
+    spheres of radius below (sqrt(2) - 1) r_f < r_min. Its grains are
+    ``fixed`` like the rest of the wall (``metadata["n_floor"]``, included in
+    ``n_wall``).
+
     Raises
     ------
     InputError
@@ -166,8 +187,9 @@ def generate_packing(n_grains: int, seed: int, grains: Grains = _PAPER_GRAINS, *
     if not isinstance(settings, ProtocolSettings):
         raise InputError(f"settings must be a ProtocolSettings, got {type(settings).__name__}")
     p = _check_number("polydispersity", polydispersity)
-    if p >= 0.5:
-        raise InputError(f"polydispersity must be below 0.5, got {p}")
+    if p >= _MAX_POLYDISPERSITY:
+        raise InputError(f"polydispersity must be below {_MAX_POLYDISPERSITY} (a radius ratio "
+                         f"(1 + p) / (1 - p) below 19), got {p}")
     pt = _check_number("target_pressure", target_pressure, positive=True)
     estar = grains.effective_young
     if not 1e-9 * estar <= pt <= 1e-3 * estar:
@@ -193,7 +215,7 @@ def generate_packing(n_grains: int, seed: int, grains: Grains = _PAPER_GRAINS, *
         n_insert += int(math.ceil(1.3 * deficit)) + 2
     else:
         raise ConvergenceError(f"could not obtain {n_grains} mobile grains in 6 attempts")
-    packing, n_wall, n_removed = split
+    packing, n_wall, n_removed, n_floor = split
 
     report("release", 0.0, "gravity on, frictionless relaxation")
     sim = Simulation(packing, mu=0.0)
@@ -230,6 +252,7 @@ def generate_packing(n_grains: int, seed: int, grains: Grains = _PAPER_GRAINS, *
         "aspect": settings.aspect,
         "n_inserted": int(radii.shape[0]),
         "n_wall": n_wall,
+        "n_floor": n_floor,
         "n_removed_top": n_removed,
         "n_rattlers": _count_rattlers(fresh),
         "mean_coordination": float(z[mobile].mean()),
@@ -386,13 +409,45 @@ def _make_walls(jammed, n_mobile):
         order = mobile[np.argsort(-pos[mobile, 2], kind="stable")]
         keep[order[:extra]] = False
     pos, radii, wall = pos[keep], radii[keep], wall[keep]
+    n_floor = 0
+    if radii.min() < _THROAT * radii.max():
+        floor = _floor(jammed.box[:2], float(radii.min()), float((pos[:, 2] - radii).min()))
+        n_floor = floor.shape[0]
+        pos = np.vstack([pos, floor])
+        radii = np.concatenate([radii, np.full(n_floor, floor_radius(jammed.box[:2],
+                                                                     float(radii.min())))])
+        wall = np.concatenate([wall, np.ones(n_floor, bool)])
     pos[:, 2] -= float((pos[:, 2] - radii).min())
     height = float((pos[:, 2] + radii).max()) + 2.0 * float(radii.max())
     box = np.array([jammed.box[0], jammed.box[1], height])
     packing = Packing(positions=pos, radii=radii, fixed=wall, box=box,
                       periodic=np.array([True, True, False]),
                       gravity=np.array([0.0, 0.0, -9.8]), grains=jammed.grains)
-    return packing, int(wall.sum()), max(extra, 0)
+    return packing, int(wall.sum()), max(extra, 0), n_floor
+
+
+def floor_radius(lateral, r_min):
+    """Radius r_f <= r_min of the floor grains: touching on a square lattice of the box."""
+    counts = np.ceil(np.asarray(lateral) / (2.0 * r_min))
+    return float((np.asarray(lateral) / counts).min()) / 2.0
+
+
+def _floor(lateral, r_min, bottom):
+    """Centres (n, 3) of the floor beneath a rough wall whose lowest point is at ``bottom``.
+
+    A square lattice commensurate with the periodic box (spacings s_x, s_y <= 2 r_min),
+    grains of radius r_f = min(s_x, s_y) / 2 (touching their neighbours along the
+    shorter spacing) whose tops touch z = bottom, the lowest point of the rough wall.
+    A hole of the lattice passes spheres of radius below sqrt(s_x^2 + s_y^2) / 2 - r_f,
+    i.e. (sqrt(2) - 1) r_f < r_min for the square box the protocol makes.
+    """
+    lateral = np.asarray(lateral, float)
+    counts = np.ceil(lateral / (2.0 * r_min)).astype(int)
+    step = lateral / counts
+    rf = floor_radius(lateral, r_min)
+    ix, iy = np.meshgrid(np.arange(counts[0]), np.arange(counts[1]), indexing="ij")
+    xy = np.column_stack([(ix.ravel() + 0.5) * step[0], (iy.ravel() + 0.5) * step[1]])
+    return np.column_stack([xy, np.full(xy.shape[0], bottom - rf)])
 
 
 def _settle(packing, mu, settings, report):

@@ -103,7 +103,7 @@ def test_polydisperse_packing_and_progress():
     ({"n_grains": 2.5}, "n_grains"),
     ({"seed": -1}, "seed"),
     ({"polydispersity": float("nan")}, "polydispersity"),
-    ({"polydispersity": 0.7}, "polydispersity"),
+    ({"polydispersity": 0.9}, "polydispersity"),
     ({"target_pressure": -1.0}, "target_pressure"),
     ({"target_pressure": float("inf")}, "target_pressure"),
     ({"target_pressure": 1e10}, "unreachable"),
@@ -146,3 +146,44 @@ def test_driver_makes_a_packing(tmp_path):
     p = Packing.load(tmp_path / "packing_N14.h5")
     assert p.n_mobile == 14 and p.metadata["seed"] == 9
     assert p == generate_packing(14, 9)
+
+
+@pytest.mark.parametrize("ratio", [3.0, 10.0])
+def test_rough_wall_gets_a_floor_the_smallest_grains_cannot_pass(ratio):
+    """Between three touching spheres of radius R passes any sphere below 0.155 R: with a
+    radius ratio above 1:6.46 the small grains would fall through the rough wall of grains
+    (the release under gravity then never converges, a grain in free fall below the wall).
+    The wall gets a floor of touching fixed grains of radius r_f <= r_min on a square lattice
+    of the periodic box, whose holes pass only spheres below (sqrt 2 - 1) r_f; below that
+    ratio the walls are as before (no floor)."""
+    from granslepc.dem.protocol import _make_walls
+
+    rng = np.random.default_rng(4)
+    n, L = 60, 6e-3
+    radii = np.where(rng.uniform(size=n) < 0.5, 1e-3 / ratio, 1e-3)
+    jammed = Packing(positions=rng.uniform(size=(n, 3)) * L, radii=radii,
+                     fixed=np.zeros(n, bool), box=[L, L, L], periodic=[True, True, True],
+                     gravity=np.zeros(3))
+    packing, n_wall, _, n_floor = _make_walls(jammed, 10)
+    floor = np.zeros(packing.n_grains, bool)
+    floor[packing.n_grains - n_floor:] = True
+    assert packing.fixed[floor].all() and n_wall == int(packing.fixed.sum())
+    if ratio < 1 / (2 / math.sqrt(3) - 1):
+        assert n_floor == 0
+        return
+    rf = packing.radii[floor]
+    assert n_floor > 0 and np.ptp(rf) == 0 and rf[0] <= 1e-3 / ratio
+    xy = packing.positions[floor, :2]
+    sx, sy = (np.diff(np.unique(np.round(xy[:, k] / 1e-9))) * 1e-9 for k in (0, 1))
+    assert np.ptp(sx) < 1e-12 and np.ptp(sy) < 1e-12  # a regular lattice...
+    assert round(L / sx[0]) * sx[0] == pytest.approx(L, rel=1e-12)  # ...of the periodic box
+    assert min(sx[0], sy[0]) == pytest.approx(2 * rf[0], rel=1e-12)  # touching, no overlap
+    # the largest sphere through a hole of the lattice is smaller than the smallest grain
+    assert math.hypot(sx[0], sy[0]) / 2 - rf[0] < packing.radii[~floor].min()
+    # the floor is flat, beneath the rough wall and touching its lowest point
+    rough = packing.fixed & ~floor
+    top = packing.positions[floor, 2] + rf
+    assert np.ptp(top) == 0
+    assert top[0] == pytest.approx((packing.positions[rough, 2] - packing.radii[rough]).min(),
+                                   abs=1e-15)
+    assert (packing.positions[:, 2] - packing.radii).min() == pytest.approx(0.0, abs=1e-15)
