@@ -25,9 +25,9 @@ import scipy.sparse as sp
 from scipy.optimize import linear_sum_assignment
 
 import granslepc
-from granslepc import Grains, Packing
+from granslepc import Grains, Packing, effective_mass
 from granslepc.model import Damping, LinearModel
-from granslepc.modes import PEP_TYPES, solve_modes, solve_state_space
+from granslepc.modes import PEP_TYPES, solve_modes, solve_state_space, undamped_modes
 from granslepc.problem import QuadraticEigenproblem
 
 EPS = np.finfo(float).eps
@@ -348,3 +348,204 @@ def test_badly_scaled_problem_to_machine_precision(method, damping_norm):
         i, j = match(ms.omega, every.full().omega)
         err = np.abs(ms.omega[i] - every.full().omega[j]) / np.abs(ms.omega[i])
         assert np.all(err <= BOUND_FACTOR * (ms.error_bound[i] + every.full().error_bound[j]))
+
+
+# ----------------------------------------------------------------------------- polydisperse
+# A 3-D packing made by granslepc's DEM with radii uniform in R (1 +- 0.88) (the
+# distribution's ratio is 1:15.7; the 30 mobile grains drawn by seed 1 span 1:10.96).
+# What a 1:10 ratio does to the numerics: masses span 1:1000 and rotational inertias
+# 1:1e5 (m R^2), so M alone has a condition number ~1e3 (slip) and ~1e5 (stick) in reduced
+# units whose mass is the mean grain's, far from both ends; contact stiffnesses spread with
+# sqrt(R* delta) and the small grains, held by a few weak contacts, are near-rattlers
+# whose soft motions give the lowest omega_n0 (slip: 3.9e3 rad/s against 1.1e6 for the
+# fastest, a spread of 270). A solver or a scaling that is accurate only when every grain
+# is alike loses digits in these modes, a rattler rule that miscounts contacts of small
+# grains drops mass that moves with the cup, and a DEM wall made of large grains lets
+# the small ones fall through (the protocol's floor, see generate_packing).
+POLY_RATIO = 10.0
+
+
+@pytest.fixture(scope="module")
+def poly():
+    from granslepc.dem import generate_packing
+
+    packing = generate_packing(30, 1, polydispersity=0.88, mu=np.inf)
+    return packing
+
+
+def pep_errors(omega, X, M, B, K):
+    """Tisseur's backward error and condition number of pairs (omega, x), with numpy 2-norms.
+
+    eta = ||P(w) x|| / ((|w|^2 a_M + |w| a_B + a_K) ||x||) and, the left eigenvector being
+    conj(x) (M, B, K real symmetric), kappa = (|w|^2 a_M + |w| a_B + a_K) ||x||^2 /
+    (|w| |x^T P'(w) x|), P' = 2 w M + i B: |dw| / |w| <= kappa eta to first order.
+    """
+    aM, aB, aK = (np.linalg.norm(A, 2) for A in (M, B, K))
+    X = np.asarray(X)
+    w = np.asarray(omega)
+    R = M @ X * w**2 + 1j * (B @ X) * w - K @ X
+    scale = np.abs(w) ** 2 * aM + np.abs(w) * aB + aK
+    xx = np.sum(np.abs(X) ** 2, axis=0)
+    eta = np.linalg.norm(R, axis=0) / (scale * np.sqrt(xx))
+    xpx = np.sum(X * (2 * (M @ X) * w + 1j * (B @ X)), axis=0)
+    return eta, scale * xx / (np.abs(w) * np.abs(xpx))
+
+
+def companion_reference(M, B, K):
+    """All 2n roots of w^2 M + i w B - K = 0 by scipy's QZ on a scaled companion pencil.
+
+    w = g mu, g = sqrt(||K|| / ||M||) (Fan, Lin, Van Dooren 2004): with v = [x; mu x],
+    [[0, I], [K / a_K, -i g B / a_K]] v = mu [[I, 0], [0, M / a_M]] v. The eigenvector is
+    the block of v with the larger norm (Higham, Li, Tisseur 2007). Returns omega (2n,),
+    X (n, 2n), and each pair's eta and kappa (pep_errors), independent of granslepc.
+    """
+    n = M.shape[0]
+    aM, aK = np.linalg.norm(M, 2), np.linalg.norm(K, 2)
+    g = np.sqrt(aK / aM)
+    eye, zero = np.eye(n), np.zeros((n, n))
+    A = np.block([[zero, eye], [K / aK, -1j * g * B / aK]])
+    E = np.block([[eye, zero], [zero, M / aM]])
+    mu, V = sla.eig(A, E)
+    top, bottom = V[:n], V[n:]
+    X = np.where(np.linalg.norm(top, axis=0) >= np.linalg.norm(bottom, axis=0), top, bottom)
+    omega = g * mu
+    return (omega, X, *pep_errors(omega, X, M, B, K))
+
+
+def within_bounds(omega, bound, ref_omega, ref_bound):
+    """Pair one to one with the reference; relative error <= BOUND_FACTOR (both bounds)."""
+    i, j = match(omega, ref_omega)
+    assert len(i) == len(omega)
+    err = np.abs(omega[i] - ref_omega[j]) / np.abs(ref_omega[j])
+    allowed = BOUND_FACTOR * (bound[i] + ref_bound[j])
+    worst = int(np.argmax(err / allowed))
+    assert np.all(err <= allowed), (
+        f"omega = {omega[i][worst]} vs reference {ref_omega[j][worst]}: relative error "
+        f"{err[worst]:.2e} > allowed {allowed[worst]:.2e}")
+    return j
+
+
+def independent_rattlers(packing, network_pairs):
+    """Mobile grains with fewer than 3 contacts, removed iteratively, from the pair list."""
+    n = packing.n_grains
+    active = ~packing.fixed
+    while True:
+        use = active[network_pairs].all(axis=1) | (
+            packing.fixed[network_pairs].any(axis=1) & active[network_pairs].any(axis=1))
+        z = np.bincount(network_pairs[use].ravel(), minlength=n)
+        bad = active & (z < 3)
+        if not bad.any():
+            return np.flatnonzero(~packing.fixed & ~active)
+        active &= ~bad
+
+
+@pytest.mark.slow
+def test_polydisperse_packing_is_a_real_3d_packing(poly):
+    """Guards against a stress test on a packing that is not one: 3-D, laterally periodic,
+    a fixed bottom wall, in static equilibrium, contacts everywhere, the ratio really 1:10,
+    and no grain fallen through the wall (the floor beneath the rough wall holds them)."""
+    from granslepc.dem import Simulation
+
+    mobile = ~poly.fixed
+    assert poly.n_mobile == 30 and list(poly.periodic) == [True, True, False]
+    r = poly.radii[mobile]
+    assert r.max() / r.min() >= POLY_RATIO
+    assert poly.metadata["n_floor"] > 0 and poly.metadata["max_unbalanced_fresh"] < 1e-6
+    wall_bottom = (poly.positions[poly.fixed, 2] - poly.radii[poly.fixed]).min()
+    assert (poly.positions[mobile, 2] - r).min() >= wall_bottom
+    z = Simulation(poly).coordination()[mobile]
+    assert z.min() >= 3
+    assert np.ptp(poly.positions[mobile], axis=0).min() > 2 * r.max()  # not a chain or layer
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("friction", ["slip", "stick"])
+def test_polydisperse_1_to_10_packing(poly, friction):
+    """Guards against losing accuracy when grains differ by 1:10 (see the block comment
+    above): complex modes (dense, and the PEP near a target) against scipy's QZ of a
+    scaled companion pencil; omega_n0 against scipy's eigh(K, M); M~(0) against the mobile
+    mass; backward errors at machine precision; rattlers as the contact rule says.
+
+    Tolerances: each computed mode and each reference mode is within kappa eta of an exact
+    root to first order (kappa, eta computed here with numpy from each one's own vector:
+    pep_errors), so they agree within the sum of both bounds (times BOUND_FACTOR for the
+    first-order neglect); eigh's omega_n0 is within 4 eps (omega_max/omega_n0)^2 relative
+    (module docstring).
+    """
+    model0 = LinearModel.from_packing(poly, friction=friction,
+                                      damping=Damping("proportional", 0.0))
+    # rattlers: the network's rule, recounted here from its contact list
+    keep = LinearModel.from_packing(poly, friction=friction, rattlers="keep")
+    expected = independent_rattlers(poly, keep.network.pairs)
+    np.testing.assert_array_equal(np.sort(model0.network.removed), expected)
+    assert poly.metadata["n_rattlers"] == len(expected)  # the DEM's count agrees
+    # the small grains are near-rattlers: cut one contact of the smallest grain with the
+    # fewest, and the rule removes it (and whatever it held) exactly as recounted here
+    net = keep.network
+    z = net.coordination
+    held = np.flatnonzero(net.mobile)
+    weakest = held[np.lexsort((poly.radii[held], z[held]))[0]]
+    assert z[weakest] == 3 and poly.radii[weakest] < 0.5 * poly.radii[held].max()
+    cut = np.flatnonzero((net.pairs == weakest).any(axis=1))[0]
+    reduced = net.select(np.arange(net.pairs.shape[0]) != cut)
+    _, removed = reduced.remove_rattlers(friction)
+    np.testing.assert_array_equal(removed, independent_rattlers(poly, reduced.pairs))
+    assert weakest in removed
+    mobile = model0.network.mobile
+    assert np.array_equal(mobile, ~poly.fixed & ~np.isin(np.arange(poly.n_grains), expected))
+    r = poly.radii[mobile]
+    assert r.max() / r.min() >= POLY_RATIO  # the held grains still span 1:10
+    w0 = undamped(model0)
+    assert w0.min() > 0  # no zero mode: every held grain is held
+    # xi at which the fastest 5% of the modes are overdamped (contact damping)
+    xi = 2 / np.quantile(w0, 0.95)
+    model = model0.with_damping(Damping("contact", xi))
+    M, B, K = (A.toarray() for A in model.to_scipy())
+    fu = model.frequency_unit
+
+    # undamped frequencies: solve_modes' omega_n0 (proportional) and undamped_modes (GEP)
+    prop = solve_modes(model0.with_xi(xi), method="dense")
+    ref = reference_error(w0, xi)[::2]
+    i, j = match(prop.full().omega_n0, w0)  # each omega_n0 twice in the full set: one is paired
+    err = np.abs(prop.full().omega_n0[i] - w0[j]) / w0[j]
+    assert np.all(err <= ref[j] + BOUND_FACTOR * prop.full().error_bound[i]), err.max()
+    target = float(w0[len(w0) // 2])
+    g0, X0 = undamped_modes(model, nev=4, target=target)
+    # backward error and condition of each (lam = omega_0^2, x) of K x = lam M x, here:
+    # |dlam| / lam <= kappa eta, and omega_0 = sqrt(lam) has half that relative error
+    lam = (g0 / fu) ** 2
+    aM, aK = np.linalg.norm(M, 2), np.linalg.norm(K, 2)
+    res = np.linalg.norm(K @ X0 - M @ X0 * lam, axis=0)
+    xx = np.sum(np.abs(X0) ** 2, axis=0)
+    geta = res / ((aK + lam * aM) * np.sqrt(xx))
+    gkappa = (aK + lam * aM) * xx / (lam * np.abs(np.sum(X0.conj() * (M @ X0), axis=0)))
+    near = np.sort(w0[np.argsort(np.abs(w0 - target))[:4]])
+    err = np.abs(g0 - near) / near
+    assert np.all(err <= BOUND_FACTOR * gkappa * geta / 2 + ref[np.searchsorted(w0, near)]), err
+
+    # complex modes, dense: every one of the 2n roots, against the companion reference
+    ref_w, _, ref_eta, ref_kappa = companion_reference(M, B, K)
+    ms = solve_modes(model, method="dense").full()
+    assert len(ms) == 2 * model.n_dof and ms.zero_modes == 0 and not ms.flagged.any()
+    eta, kappa = pep_errors(ms.omega_reduced, ms.gather_vectors(), M, B, K)
+    assert eta.max() <= 64 * EPS, eta.max() / EPS  # granslepc's contract, checked here
+    np.testing.assert_allclose(ms.backward_error, eta, rtol=1e-3, atol=EPS)
+    np.testing.assert_allclose(ms.condition, kappa, rtol=1e-3)
+    within_bounds(ms.omega_reduced, kappa * eta, ref_w, ref_kappa * ref_eta)
+    # the reference is a real check: its own bounds are tight enough to catch a wrong digit
+    assert (ref_kappa * ref_eta).max() < 1e-9
+
+    # complex modes, PEP: 6 near a target between two middle damped modes
+    half = np.sort_complex(ms.omega_reduced[ms.omega.real > 0])
+    t = 0.5 * (half[len(half) // 2] + half[len(half) // 2 + 1])
+    pep = solve_modes(model, nev=6, target=t * fu, method="pep")
+    eta, kappa = pep_errors(pep.omega_reduced, pep.gather_vectors(), M, B, K)
+    assert eta.max() <= 64 * EPS, eta.max() / EPS
+    within_bounds(pep.omega_reduced, kappa * eta, ref_w, ref_kappa * ref_eta)
+    nearest = np.sort(np.abs(ref_w - t))[:6]
+    np.testing.assert_allclose(np.sort(np.abs(pep.omega_reduced - t)), nearest, rtol=1e-8)
+
+    # static effective mass = the mass of the held grains, from their radii alone
+    mobile_mass = float(poly.grains.mass(r).sum())
+    meff = effective_mass(model, [0.0]).mass[0]
+    assert abs(meff - mobile_mass) <= 1e-10 * mobile_mass, (meff, mobile_mass)
