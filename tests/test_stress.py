@@ -4,7 +4,9 @@ Every test names, in its docstring, the failure it guards against. Exact
 answers: proportional damping B = xi K (PHYSICS.md section 5), with the
 undamped omega_n0 from scipy's dense ``eigh`` of (K, M) (independent of
 granslepc's solvers), and chains of grains whose stiffness matrix is built here
-from the Hertz law (independent of granslepc's assembly).
+from the Hertz law (independent of granslepc's assembly). Where no exact answer exists
+(contact damping on a DEM packing), scipy's QZ of a scaled companion pencil of the same
+matrices, each of its roots with its own backward error and condition number.
 
 Tolerances. A computed mode omega with backward error eta and condition number
 kappa has relative error at most ``kappa eta`` to first order

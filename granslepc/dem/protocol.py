@@ -12,7 +12,9 @@
    z = L_z, the top wall, are removed with the periodicity along z. If more than
    ``n_grains`` grains remain mobile the highest ones are removed, so exactly
    ``n_grains`` are mobile (the number inserted is chosen with a margin for
-   this; with too few, the protocol restarts with more grains).
+   this; with too few, the protocol restarts with more grains). When the
+   smallest grains could pass between three touching large ones (radius ratio
+   above 1:6.46) a floor of fixed small grains goes beneath this rough wall.
 4. ``release``: gravity (0, 0, -9.8) m/s^2 on, frictionless FIRE relaxation
    (the stored elastic energy of the confined state is released by the
    minimiser, not ballistically).
@@ -151,7 +153,8 @@ def generate_packing(n_grains: int, seed: int, grains: Grains = _PAPER_GRAINS, *
         Laterally periodic (x, y), z bounded, gravity (0, 0, -9.8) m/s^2, the
         bottom wall grains ``fixed``. ``metadata`` records seed, mu,
         target_pressure, polydispersity, the reached pressure, the numbers of
-        inserted, wall, removed grains and rattlers, the mean coordination number
+        inserted, wall (``n_wall``, of which ``n_floor`` floor), removed grains and
+        rattlers, the mean coordination number
         and packing fraction of the mobile grains, the final max unbalanced force
         over weight (``max_unbalanced``, the DEM's final state;
         ``max_unbalanced_fresh``, a fresh perfect-stick Simulation of the saved
@@ -411,11 +414,10 @@ def _make_walls(jammed, n_mobile):
     pos, radii, wall = pos[keep], radii[keep], wall[keep]
     n_floor = 0
     if radii.min() < _THROAT * radii.max():
-        floor = _floor(jammed.box[:2], float(radii.min()), float((pos[:, 2] - radii).min()))
+        floor, rf = _floor(jammed.box[:2], float(radii.min()), float((pos[:, 2] - radii).min()))
         n_floor = floor.shape[0]
         pos = np.vstack([pos, floor])
-        radii = np.concatenate([radii, np.full(n_floor, floor_radius(jammed.box[:2],
-                                                                     float(radii.min())))])
+        radii = np.concatenate([radii, np.full(n_floor, rf)])
         wall = np.concatenate([wall, np.ones(n_floor, bool)])
     pos[:, 2] -= float((pos[:, 2] - radii).min())
     height = float((pos[:, 2] + radii).max()) + 2.0 * float(radii.max())
@@ -426,28 +428,23 @@ def _make_walls(jammed, n_mobile):
     return packing, int(wall.sum()), max(extra, 0), n_floor
 
 
-def floor_radius(lateral, r_min):
-    """Radius r_f <= r_min of the floor grains: touching on a square lattice of the box."""
-    counts = np.ceil(np.asarray(lateral) / (2.0 * r_min))
-    return float((np.asarray(lateral) / counts).min()) / 2.0
-
-
 def _floor(lateral, r_min, bottom):
-    """Centres (n, 3) of the floor beneath a rough wall whose lowest point is at ``bottom``.
+    """Centres (n, 3) and radius (m) of a floor beneath a rough wall.
 
-    A square lattice commensurate with the periodic box (spacings s_x, s_y <= 2 r_min),
-    grains of radius r_f = min(s_x, s_y) / 2 (touching their neighbours along the
-    shorter spacing) whose tops touch z = bottom, the lowest point of the rough wall.
-    A hole of the lattice passes spheres of radius below sqrt(s_x^2 + s_y^2) / 2 - r_f,
-    i.e. (sqrt(2) - 1) r_f < r_min for the square box the protocol makes.
+    A square lattice commensurate with the periodic box of lateral sizes ``lateral``
+    (spacings s_x, s_y <= 2 r_min), grains of radius r_f = min(s_x, s_y) / 2 (touching
+    their neighbours along the shorter spacing) whose tops touch z = ``bottom``, the
+    lowest point of the rough wall. A hole of the lattice passes spheres of radius below
+    sqrt(s_x^2 + s_y^2) / 2 - r_f, i.e. (sqrt(2) - 1) r_f < r_min for the square box the
+    protocol makes.
     """
     lateral = np.asarray(lateral, float)
     counts = np.ceil(lateral / (2.0 * r_min)).astype(int)
     step = lateral / counts
-    rf = floor_radius(lateral, r_min)
+    rf = float(step.min()) / 2.0
     ix, iy = np.meshgrid(np.arange(counts[0]), np.arange(counts[1]), indexing="ij")
     xy = np.column_stack([(ix.ravel() + 0.5) * step[0], (iy.ravel() + 0.5) * step[1]])
-    return np.column_stack([xy, np.full(xy.shape[0], bottom - rf)])
+    return np.column_stack([xy, np.full(xy.shape[0], bottom - rf)]), rf
 
 
 def _settle(packing, mu, settings, report):
