@@ -62,7 +62,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._blas import SMALL, single_threaded
-from ._mpi import check_agree, mpi_comm, on_every_rank, split
+from ._mpi import check_agree, collective, mpi_comm, on_every_rank, release, split
 from ._numba import ensure_cache
 from .errors import AccuracyError, InputError
 
@@ -660,9 +660,7 @@ def _sweep(model, w, groups, prefix, parameters, progress):
         options = dict(solver.options)
         counts = np.array([solver.factorizations, solver.iterations]) \
             if comm.getRank() == 0 else np.zeros(2, int)
-        solver.destroy()
-        if sub is not None:
-            sub.Free()
+        release(solver.destroy, *([] if sub is None else [sub.Free]))
     if groups == 1:
         values = np.empty(w.size, complex)
         values[mine] = out
@@ -896,6 +894,7 @@ def _split_by(values, tol):
     return [order[s0:s1] for s0, s1 in zip(starts[:-1], starts[1:], strict=True)]
 
 
+@collective("effective_mass")
 def effective_mass(model, omega, *, method="direct", modes=None, comm=None, groups=None,
                    check=3, options_prefix="gs_meff_", solver_parameters=None,
                    progress=None) -> EffectiveMass:

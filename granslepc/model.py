@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._mpi import check_agree, on_every_rank, petsc_comm
+from ._mpi import check_agree, collective, mpi_comm, on_every_rank, petsc_comm
 from ._petsc import PETSc  # noqa: F401  (PETSc-bound: importing the model checks the build)
 from .assembly import (
     assemble_rows,
@@ -177,6 +177,7 @@ class LinearModel:
 
     # -- construction ------------------------------------------------------
     @classmethod
+    @collective("LinearModel.from_packing", lambda *args, comm=None, **kwargs: mpi_comm(comm))
     def from_packing(cls, packing, grains=None, *, friction="slip", damping=None,
                      prestress=False, rattlers="remove", regularization=None,
                      mechanisms="keep", comm=None) -> LinearModel:

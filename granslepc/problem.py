@@ -27,7 +27,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from ._mpi import check_agree, petsc_comm
+from ._mpi import check_agree, petsc_comm, release
 from ._petsc import PETSc, SLEPc
 from .assembly import petsc_aij
 from .errors import ConvergenceError, InputError
@@ -134,7 +134,7 @@ def _spectral_radius(A: PETSc.Mat, comm, Bm: PETSc.Mat | None = None) -> float:
                                    f"raise -{NORM_PREFIX}eps_max_it")
         return float(abs(eps.getEigenvalue(0)))
     finally:
-        eps.destroy()
+        release(eps.destroy)
 
 
 class QuadraticEigenproblem:

@@ -3,7 +3,9 @@
 What must hold after each fault: nothing lost (a file that existed before is
 intact), nothing corrupted (no file under a target name that does not read
 back complete), no rank hung (every rank raises the same error and the
-communicator stays usable). Processes that may crash or hang run as
+communicator stays usable; where a rank cannot be made to raise because it is
+blocked inside a collective PETSc/SLEPc call, the failing rank ends the job
+with its error). Processes that may crash or hang run as
 subprocesses with timeouts; the MPI tests in this process arm a watchdog
 (``faulthandler.dump_traceback_later``) that ends a hung rank with a traceback
 instead of hanging the suite. No test measures time.
@@ -36,8 +38,6 @@ TIMEOUT = 300  # s: a subprocess that takes longer is hung (or the machine is); 
 GRACE = 10  # s: once every rank is in the call (0.15 s of work), all must have raised by then
 MPI_ENV = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
            "OMPI_MCA_rmaps_base_oversubscribe": "1"}
-HANG = ("granslepc.modes: an exception on one rank inside solve_modes (the PEP solve, the "
-        "refinement) leaves the other rank waiting in a collective call")
 
 
 @pytest.fixture(scope="module")
@@ -336,8 +336,11 @@ def test_rank0_fails_in_the_dense_solve(comm, watchdog, monkeypatch):
     _still_usable(comm)
 
 
-# An error injected on the last rank inside solve_modes; every rank must report it. Run as
-# an mpiexec subprocess because today the other rank hangs.
+# An error injected on the last rank inside solve_modes, while rank 0 is inside a collective
+# SLEPc/MUMPS call (the PEP solve, or the refinement's factorizations). Rank 0 is blocked in C
+# and cannot be made to raise: the failing rank must end the job with its error (MPI_Abort)
+# once the grace has passed, instead of leaving rank 0 waiting for ever. Run as an mpiexec
+# subprocess, since the job is meant to end.
 HANG_CHILD = """
 import sys
 from mpi4py import MPI
@@ -365,29 +368,34 @@ except MemoryError as exc:
 else:
     print(f"no error {comm.rank}", flush=True)
 """
+ERROR_GRACE = 2  # s: the library's grace for the others (GRANSLEPC_ERROR_GRACE) in the child
 
 
-@pytest.mark.parametrize("where", [pytest.param("pep", marks=pytest.mark.xfail(
-    strict=True, reason=HANG)), pytest.param("refine", marks=pytest.mark.xfail(
-        strict=True, reason=HANG))])
-def test_error_on_one_rank_inside_solve_modes(where):
-    env = dict(os.environ, **MPI_ENV)
+@pytest.mark.parametrize("where", ["pep", "refine"])
+def test_error_on_one_rank_inside_solve_modes_ends_the_job(where):
+    env = dict(os.environ, **MPI_ENV, GRANSLEPC_ERROR_GRACE=str(ERROR_GRACE))
     proc = subprocess.Popen([shutil.which("mpiexec"), "-n", "2", sys.executable, "-c",
                              HANG_CHILD, where], stdout=subprocess.PIPE,
-                            stderr=subprocess.DEVNULL, text=True, env=env,
+                            stderr=subprocess.PIPE, text=True, env=env,
                             start_new_session=True)
     lines = queue.Queue()
     threading.Thread(target=lambda: [lines.put(ln) for ln in proc.stdout], daemon=True).start()
-    got = []
+    errors = []
+    threading.Thread(target=lambda: errors.extend(proc.stderr), daemon=True).start()
     try:
         for _ in range(2):  # both ranks have started the solve (imports, model: not timed)
             assert lines.get(timeout=TIMEOUT).startswith("solving")
-        for _ in range(2):  # then both must report the error, within GRACE
-            got.append(lines.get(timeout=GRACE).strip())
-    except queue.Empty:
-        pass
+        # then the job must end, within the library's grace and GRACE for MPI_Abort
+        code = proc.wait(timeout=ERROR_GRACE + GRACE)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)  # mpiexec and its ranks (our own session)
-        proc.wait(timeout=TIMEOUT)
-    assert sorted(got) == ["raised 0: injected on rank 1", "raised 1: injected on rank 1"], got
+            proc.wait(timeout=TIMEOUT)
+    said = []
+    while not lines.empty():
+        said.append(lines.get().strip())
+    assert code != 0
+    assert not any(s.startswith("no error") for s in said), said  # no rank went on silently
+    text = "".join(errors)
+    assert "solve_modes raised on rank 1 of 2" in text, text[-2000:]
+    assert "MemoryError: injected on rank 1" in text, text[-2000:]

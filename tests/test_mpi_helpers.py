@@ -73,3 +73,66 @@ def test_comm_conversion_and_split(comm):
     sub.Free()
     with pytest.raises(InputError, match="groups"):
         _mpi.split(comm, comm.size + 1)
+
+
+# -- collective: an error on one rank raised on every rank -----------------------------
+def _destroyed(vec) -> bool:
+    return vec.handle == 0
+
+
+def test_collective_raises_the_failing_rank_error_on_every_rank(comm):
+    @_mpi.collective("work", lambda comm: comm)
+    def work(comm):
+        if comm.rank == comm.size - 1:
+            raise ValueError(f"rank {comm.rank} cannot")
+        return comm.rank  # the other ranks end the call normally
+
+    with pytest.raises(ValueError, match=f"rank {comm.size - 1} cannot"):
+        work(comm)
+    assert comm.allreduce(1) == comm.size  # nobody waits in a half-done collective call
+
+    @_mpi.collective("fine", lambda comm: comm)
+    def fine(comm):
+        return comm.rank
+
+    assert fine(comm) == comm.rank
+
+
+def test_collective_frees_released_objects_after_the_agreement(comm):
+    from granslepc._petsc import PETSc
+
+    vecs = []
+
+    @_mpi.collective("work", lambda comm: comm)
+    def work(comm):
+        v = PETSc.Vec().createMPI(4 * comm.size, comm=PETSc.Comm(comm))
+        vecs.append(v)
+        try:
+            raise RuntimeError(f"rank {comm.rank} failed")  # on every rank, same point
+        finally:
+            _mpi.release(v.destroy)
+            # one rank: freed now; several: deferred to the end of the collective call
+            assert _destroyed(v) == (comm.size == 1)
+
+    with pytest.raises(RuntimeError, match="rank 0 failed"):  # the lowest failing rank's
+        work(comm)
+    assert _destroyed(vecs[0])
+
+
+def test_nested_collective_calls_agree_once(comm):
+    inner_calls = []
+
+    @_mpi.collective("inner", lambda comm: comm)
+    def inner(comm):
+        inner_calls.append(_mpi._calls.depth)
+        if comm.rank == 0:
+            raise KeyError("inner on rank 0")
+
+    @_mpi.collective("outer", lambda comm: comm)
+    def outer(comm):
+        inner(comm)
+
+    with pytest.raises(KeyError, match="inner on rank 0"):
+        outer(comm)
+    assert inner_calls == [2]  # nested: it ran inside the outer call, which agreed
+    assert _mpi._calls.depth == 0

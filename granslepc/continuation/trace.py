@@ -231,8 +231,7 @@ def _closed_form(problem, c, modes, grid, eta_target):
                     "pair is not accurate enough); use method='mumps' to continue instead")
             out.append((res, {"factorizations": 0, "solves": 0, "steps": 0, "fallbacks": 0}))
     finally:
-        for v in (xv, mx, kx):
-            v.destroy()
+        _mpi.release(xv.destroy, mx.destroy, kx.destroy)
     return out
 
 
@@ -252,8 +251,7 @@ def _trace_all(family, settings, modes, grid):
                         "fallbacks": res.fallbacks}
                 out.append((res, work))
     finally:
-        tracer.destroy()
-        family.destroy()
+        _mpi.release(tracer.destroy, family.destroy)
     return out
 
 
@@ -294,7 +292,7 @@ def _run_split(problem, kind, norms, settings, modes, grid, groups):
         results = _mpi.on_every_rank(world, work)
         shared = world.allgather((color, results if sub.rank == 0 else None))
     finally:
-        sub.Free()
+        _mpi.release(sub.Free)
     ordered = [None] * len(modes)
     for col, res in shared:
         if res is None:
@@ -305,6 +303,7 @@ def _run_split(problem, kind, norms, settings, modes, grid, groups):
 
 
 # -------------------------------------------------------------------- the API
+@_mpi.collective("trace_modes")
 def trace_modes(family, xi, *, start, comm=None, tol=1e-10, method="auto", groups=1,
                 start_rtol=0.1) -> Trajectories:
     """Trajectories omega_n(xi) of damped modes, by continuation from their undamped frequency.

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
-from .._mpi import check_agree
+from .._mpi import check_agree, collective
 from ..errors import ConvergenceError, InputError
 from ..problem import as_problem
 from ._checks import choice, flag, frequencies, positive_int, tolerance
@@ -90,6 +90,7 @@ def _newton(M, B, K, w, found, max_it, eps, fu):
                            f"in {max_it} steps; start closer to a zero")
 
 
+@collective("determinant_zeros")
 def determinant_zeros(problem, starts, *, tol=1e-10, max_it=500, deflate=True,
                       vectors=True, on_inaccurate="raise"):
     """One zero of det H per starting point (rad/s), refined by Newton on log det H.

@@ -17,6 +17,7 @@ import logging
 import numpy as np
 from mpi4py import MPI
 
+from .._mpi import release
 from .._petsc import PETSc
 from ._slepc import DEFAULT_LU
 
@@ -145,7 +146,7 @@ def refine_pairs(problem, omega, X_local, *, target, max_it=6, which=None, rtol=
         for j in todo:
             _refine_one(problem, ksp, j, omega, X_local, eta, kappa, max_it, good, mpi)
     finally:
-        ksp.destroy()
+        release(ksp.destroy)
     return omega, X_local, eta, kappa
 
 
@@ -189,5 +190,4 @@ def _inverse_step(problem, ksp, w, x):
             return None
         return sol.getArray().copy()
     finally:
-        for obj in (P, D, rhs, sol, xv):
-            obj.destroy()
+        release(*(obj.destroy for obj in (P, D, rhs, sol, xv)))

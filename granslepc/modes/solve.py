@@ -45,7 +45,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from .._mpi import check_agree
+from .._mpi import check_agree, collective
 from ..errors import AccuracyError, InputError
 from ..problem import as_problem
 from ._checks import choice, flag, frequencies, number, positive_int, tolerance
@@ -68,6 +68,7 @@ METHODS = MappingProxyType({"pep": PEPSolver, "dense": DenseSolver,
                             "proportional": ProportionalSolver})
 
 
+@collective("solve_modes")
 def solve_modes(problem, *, nev=None, target=None, window=None, starts=None, method="auto",
                 tol=1e-10, vectors=True, errors=True, comm=None, options_prefix="gs_modes_",
                 solver_parameters=None, on_inaccurate="raise", window_nev=40,

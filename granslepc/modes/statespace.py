@@ -15,7 +15,7 @@ from dataclasses import replace
 import numpy as np
 import scipy.sparse as sp
 
-from .._mpi import check_agree
+from .._mpi import check_agree, collective, release
 from .._petsc import PETSc, SLEPc
 from ..errors import ConvergenceError, InputError
 from ..problem import _local_csr, as_problem
@@ -117,13 +117,11 @@ class StateSpaceSolver(ModeSolver):
                 X[:, i] = x / np.sqrt(mpi.allreduce(np.sum(np.abs(x) ** 2)))
             y.destroy()
         finally:  # also when SLEPc did not converge: nothing leaks
-            eps.destroy()
-            A.destroy()
-            if E is not None:
-                E.destroy()
+            release(eps.destroy, A.destroy, *([] if E is None else [E.destroy]))
         return Pairs(omega, X, "statespace", used)
 
 
+@collective("solve_state_space")
 def solve_state_space(problem, *, nev, target, tol=1e-10, vectors=True,
                       options_prefix="gs_modes_ss_", solver_parameters=None,
                       on_inaccurate="raise"):

@@ -25,6 +25,7 @@ errors=False)`` then asks it for that (the backward errors are not computed).
 
 from __future__ import annotations
 
+from .._mpi import release
 from .options import OptionsManager
 
 __all__ = ["ModeSolver", "supports"]
@@ -64,8 +65,8 @@ class ModeSolver:
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.destroy()
+    def __exit__(self, kind, exc, tb):
+        release(self.destroy, error=exc)  # after the ranks agreed, if this one raised
         return False
 
 

@@ -20,7 +20,7 @@ import numpy as np
 import scipy.linalg as sla
 from mpi4py import MPI
 
-from .._mpi import check_agree
+from .._mpi import check_agree, collective, release
 from .._petsc import PETSc, SLEPc
 from ..errors import ConvergenceError, InputError
 from ..problem import as_problem
@@ -32,6 +32,7 @@ from .refine import local_dense
 __all__ = ["undamped_modes", "damped_estimate"]
 
 
+@collective("undamped_modes")
 def undamped_modes(problem, *, nev, target, tol=1e-10, options_prefix="gs_modes_undamped_",
                    solver_parameters=None):
     """The ``nev`` undamped modes with omega_0 nearest ``target`` (rad/s).
@@ -153,7 +154,7 @@ def gep_pairs(problem, manager, nev, shift, tol, *, purify=True):
             X[:, i] = xr.getArray()
         xr.destroy()
     finally:
-        eps.destroy()
+        release(eps.destroy)
     return w2, X
 
 
