@@ -16,7 +16,6 @@ from __future__ import annotations
 import errno
 import faulthandler
 import os
-import queue
 import random
 import shutil
 import signal
@@ -24,6 +23,7 @@ import subprocess
 import sys
 import textwrap
 import threading
+import time
 from pathlib import Path
 
 import h5py
@@ -370,32 +370,69 @@ else:
 """
 ERROR_GRACE = 2  # s: the library's grace for the others (GRANSLEPC_ERROR_GRACE) in the child
 
+# The same for the other distributed solvers: the continuation's factorization (trace_modes
+# with the matrices on both ranks) and the effective mass's per-frequency solve.
+OTHER_CHILD = """
+import sys
+import numpy as np
+from mpi4py import MPI
+import granslepc
+import granslepc.continuation.operators as operators
+import granslepc.effective_mass as effective_mass
+from granslepc.model import Damping, LinearModel
 
-@pytest.mark.parametrize("where", ["pep", "refine"])
-def test_error_on_one_rank_inside_solve_modes_ends_the_job(where):
+comm = MPI.COMM_WORLD
+model = LinearModel.from_packing(granslepc.data.packing("N14"),
+                                 damping=Damping("contact", 2e-7), comm=comm)
+def injected(*args, **kwargs):
+    raise MemoryError(f"injected on rank {comm.rank}")
+if comm.rank == comm.size - 1:
+    if sys.argv[1] == "trace_modes":
+        operators.SparseFamily.factor = injected
+    else:
+        effective_mass._FrequencySolver.solve = injected
+print(f"solving {comm.rank}", flush=True)
+try:
+    if sys.argv[1] == "trace_modes":
+        granslepc.trace_modes(model, np.linspace(0, 1e-6, 5), start=[3.4e4], method="mumps")
+    else:
+        granslepc.effective_mass(model, np.linspace(1e3, 1e5, 8))
+except MemoryError as exc:
+    print(f"raised {comm.rank}: {exc}", flush=True)
+else:
+    print(f"no error {comm.rank}", flush=True)
+"""
+
+
+@pytest.mark.parametrize("child, where, what", [
+    (HANG_CHILD, "pep", "solve_modes"), (HANG_CHILD, "refine", "solve_modes"),
+    (OTHER_CHILD, "trace_modes", "trace_modes"),
+    (OTHER_CHILD, "effective_mass", "effective_mass")])
+def test_error_on_one_rank_inside_a_solve_ends_the_job(child, where, what):
     env = dict(os.environ, **MPI_ENV, GRANSLEPC_ERROR_GRACE=str(ERROR_GRACE))
     proc = subprocess.Popen([shutil.which("mpiexec"), "-n", "2", sys.executable, "-c",
-                             HANG_CHILD, where], stdout=subprocess.PIPE,
+                             child, where], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env,
                             start_new_session=True)
-    lines = queue.Queue()
-    threading.Thread(target=lambda: [lines.put(ln) for ln in proc.stdout], daemon=True).start()
-    errors = []
+    said, errors = [], []  # the ranks' lines may arrive interleaved: count words, not lines
+    threading.Thread(target=lambda: said.extend(iter(lambda: proc.stdout.read(1), "")),
+                     daemon=True).start()
     threading.Thread(target=lambda: errors.extend(proc.stderr), daemon=True).start()
     try:
-        for _ in range(2):  # both ranks have started the solve (imports, model: not timed)
-            assert lines.get(timeout=TIMEOUT).startswith("solving")
-        # then the job must end, within the library's grace and GRACE for MPI_Abort
+        # both ranks have started the solve (imports, model: not timed) ...
+        deadline = time.monotonic() + TIMEOUT
+        while "".join(said).count("solving") < 2 and proc.poll() is None \
+                and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert "".join(said).count("solving") == 2, "".join(said)
+        # ... then the job must end, within the library's grace and GRACE for MPI_Abort
         code = proc.wait(timeout=ERROR_GRACE + GRACE)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)  # mpiexec and its ranks (our own session)
             proc.wait(timeout=TIMEOUT)
-    said = []
-    while not lines.empty():
-        said.append(lines.get().strip())
     assert code != 0
-    assert not any(s.startswith("no error") for s in said), said  # no rank went on silently
-    text = "".join(errors)
-    assert "solve_modes raised on rank 1 of 2" in text, text[-2000:]
+    out, text = "".join(said), "".join(errors)
+    assert "no error" not in out and "raised" not in out, out  # nobody went on, or raised
+    assert f"{what} raised on rank 1 of 2" in text, text[-2000:]
     assert "MemoryError: injected on rank 1" in text, text[-2000:]
