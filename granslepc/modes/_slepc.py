@@ -4,6 +4,16 @@ MUMPS is the LU package serially too: P(sigma), K - sigma M and A - sigma I are
 indefinite, and PETSc's own LU does not pivot (on the N = 400 frictional
 packing it was 6x slower and stalled TOAR). ``-<prefix>st_pc_factor_mat_solver_type
 petsc`` selects it anyway.
+
+Up to ``PARTIAL_PIVOTING_MAX`` rows the LU pivots as SuperLU does by default
+(MUMPS's relative threshold CNTL(1) = 1 instead of its 0.01): the eigenvectors
+are no more accurate than the solves that build them, and on the N = 400
+frictional packing (n = 2400) the largest backward error of the 50 PEP pairs
+nearest a target on the cloud fell from 4.7e-15 to 1.2e-15 for 1.7 % more fill
+and no measurable time. On the synthetic 4000-grain packing (n = 22110) the
+factorization took 25-60 % longer at the strict threshold and the solves gained
+nothing measurable (relative residual 1.0e-14 against 7.9e-15), so larger
+problems keep MUMPS's default. ``-<prefix>st_mat_mumps_cntl_1`` overrides it.
 """
 
 from __future__ import annotations
@@ -11,9 +21,23 @@ from __future__ import annotations
 from .._petsc import PETSc, SLEPc
 from ..errors import InputError
 
-__all__ = ["DEFAULT_LU", "direct_st", "targeted_eps", "setup_error"]
+__all__ = ["DEFAULT_LU", "PARTIAL_PIVOTING_MAX", "direct_st", "factor_defaults",
+           "targeted_eps", "setup_error"]
 
 DEFAULT_LU = "mumps"
+
+#: Shifted matrices up to this many rows are factored with partial pivoting (module doc).
+PARTIAL_PIVOTING_MAX = 10000
+
+
+def factor_defaults(rows: int) -> dict:
+    """The ST's own LU options (names under the solver's prefix) for a ``rows``-row shift.
+
+    For :meth:`~granslepc.modes.options.OptionsManager.inserted_options`'s
+    ``defaults``: the user's options win, and a MUMPS option left unread because
+    another package was chosen is no error.
+    """
+    return {"st_mat_mumps_cntl_1": 1.0} if rows <= PARTIAL_PIVOTING_MAX else {}
 
 
 def direct_st(st, st_type=SLEPc.ST.Type.SINVERT):

@@ -109,15 +109,20 @@ class OptionsManager:
         return self.parameters.get(key, default)
 
     @contextlib.contextmanager
-    def inserted_options(self, *, check=False):
+    def inserted_options(self, *, check=False, defaults=None):
         """Insert the parameters not already set; remove them again afterwards.
+
+        ``defaults`` (names without the prefix) are inserted too where neither
+        the database nor the parameters set them: the solver's own choices,
+        which the user overrides like any option and which are never reported
+        unused (e.g. a MUMPS option when another LU package was chosen).
 
         With ``check=True``, a body that ends without an exception is followed
         by :meth:`check_used`: the parameters inserted in any context of this
         manager that no PETSc object has read raise InputError.
         """
         opts = PETSc.Options()
-        added = []
+        added, own = [], []
         try:
             for key, value in self.parameters.items():
                 name = self.prefix + key
@@ -125,12 +130,18 @@ class OptionsManager:
                     continue  # the command line (or an earlier user setting) wins
                 opts.setValue(name, _format(value))
                 added.append(key)
+            for key, value in (defaults or {}).items():
+                if key not in self.parameters and not opts.hasName(self.prefix + key):
+                    opts.setValue(self.prefix + key, _format(value))
+                    own.append(key)
             yield
         finally:
             for key in added:
                 self._inserted.add(key)
                 if _is_used(self.prefix + key) is not False:
                     self._used.add(key)
+                opts.delValue(self.prefix + key)
+            for key in own:
                 opts.delValue(self.prefix + key)
         if check:
             self.check_used()

@@ -16,7 +16,8 @@ all set explicitly (SLEPc 3.18 and later read omitted arguments differently):
   dense, n <= counting.DENSE_MAX) and refused up front otherwise;
 - QARNOLDI without scaling (SLEPc 3.18 mis-scales its target otherwise);
 - ST sinvert at the target, KSP preonly + LU by MUMPS (serial and parallel,
-  see DEFAULT_LU); JD gets ST precond with the same LU as preconditioner;
+  see DEFAULT_LU), with partial pivoting up to ``_slepc.PARTIAL_PIVOTING_MAX``
+  rows; JD gets ST precond with the same LU as preconditioner;
 - scaling PEP_SCALE_SCALAR with ``alpha = sqrt(||K||_2 / ||M||_2)`` (Fan,
   Lin, Van Dooren), relative convergence test, refinement NONE (granslepc
   refines itself, see :mod:`granslepc.modes.refine`; slepc4py 3.18's
@@ -41,7 +42,7 @@ import numpy as np
 from .._petsc import PETSc, SLEPc
 from ..errors import ConvergenceError, InputError
 from . import counting
-from ._slepc import DEFAULT_LU, direct_st, setup_error
+from ._slepc import DEFAULT_LU, direct_st, factor_defaults, setup_error
 from .finalize import accepted_error
 from .requests import NearTarget, Pairs
 from .strategy import ModeSolver
@@ -166,7 +167,7 @@ class PEPSolver(ModeSolver):
             pep.setLinearExplicitMatrix(False)
         if initial_space is not None and len(initial_space):
             pep.setInitialSpace(list(initial_space)[:2])
-        with self.options.inserted_options():
+        with self.options.inserted_options(defaults=factor_defaults(n)):
             pep.setFromOptions()
         return lam_form
 
@@ -206,7 +207,7 @@ class PEPSolver(ModeSolver):
         lam_form = self._configure(target, nev, tol, max_it, initial_space)
         max_it = self.pep.getTolerances()[1]
         pep = self.pep
-        with self.options.inserted_options(check=True):
+        with self.options.inserted_options(check=True, defaults=factor_defaults(prob.n)):
             try:
                 pep.setUp()
             except PETSc.Error as exc:

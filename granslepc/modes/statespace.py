@@ -20,7 +20,7 @@ from .._petsc import PETSc, SLEPc
 from ..errors import ConvergenceError, InputError
 from ..problem import _local_csr, as_problem
 from ._checks import choice, flag, number, positive_int, tolerance
-from ._slepc import targeted_eps
+from ._slepc import factor_defaults, targeted_eps
 from .finalize import finalize
 from .requests import All, NearTarget, Pairs
 from .strategy import ModeSolver
@@ -97,7 +97,7 @@ class StateSpaceSolver(ModeSolver):
             eps.setProblemType(SLEPc.EPS.ProblemType.NHEP if E is None
                                else SLEPc.EPS.ProblemType.GNHEP)
             targeted_eps(eps, nev=nev, ncv_max=2 * n, tol=tol, target=-1j * request.target)
-            with manager.inserted_options(check=True):
+            with manager.inserted_options(check=True, defaults=factor_defaults(2 * n)):
                 eps.setFromOptions()
                 eps.solve()
                 used = manager.used_options()

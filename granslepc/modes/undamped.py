@@ -25,7 +25,7 @@ from .._petsc import PETSc, SLEPc
 from ..errors import ConvergenceError, InputError
 from ..problem import as_problem
 from ._checks import tolerance
-from ._slepc import setup_error, targeted_eps
+from ._slepc import factor_defaults, setup_error, targeted_eps
 from .options import OptionsManager
 from .refine import local_dense
 
@@ -129,7 +129,7 @@ def gep_pairs(problem, manager, nev, shift, tol, *, purify=True):
         eps.setProblemType(SLEPc.EPS.ProblemType.GHEP)
         targeted_eps(eps, nev=nev, ncv_max=problem.n, tol=tol, target=shift)
         eps.setPurify(purify)
-        with manager.inserted_options(check=True):
+        with manager.inserted_options(check=True, defaults=factor_defaults(problem.n)):
             eps.setFromOptions()
             try:
                 eps.setUp()

@@ -106,3 +106,25 @@ def test_a_wrong_setting_is_not_reported_as_a_singular_shift(shipped):
             as info:
         undamped_modes(p, nev=2, target=target, solver_parameters={"eps_ncv": 24})
     assert "undamped frequency" not in str(info.value)
+
+
+def test_the_shift_is_factored_with_partial_pivoting_unless_told_otherwise(shipped):
+    """The ST's LU pivots as SuperLU does (CNTL(1) = 1) on small problems; the user's
+    setting wins, and the default is no unread-parameter error with another package."""
+    from granslepc.modes import PEPSolver
+    p = shipped.problem(14, "stick", "contact", 1e-7)
+    w0 = shipped.undamped(14, "stick")
+    target = 0.5 * (w0[20] + w0[21])
+    for parameters, want in ((None, 1.0), ({"st_mat_mumps_cntl_1": 0.01}, 0.01)):
+        solver = PEPSolver(p, solver_parameters=parameters)
+        try:
+            solver.solve(target, 4)
+            factor = solver.pep.getST().getKSP().getPC().getFactorMatrix()
+            assert factor.getMumpsCntl(1) == want
+            assert float(solver.last_options["gs_modes_st_mat_mumps_cntl_1"]) == want
+        finally:
+            solver.destroy()
+    assert not PETSc.Options().hasName("gs_modes_st_mat_mumps_cntl_1")
+    ms = solve_modes(p, nev=4, target=target * p.frequency_unit, method="pep",
+                     solver_parameters={"st_pc_factor_mat_solver_type": "petsc"})
+    assert ms.backward_error.max() <= accepted_error(1e-10)
