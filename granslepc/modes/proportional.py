@@ -239,6 +239,10 @@ class ProportionalSolver(ModeSolver):
                          else self._near(request, tol, zero, cap))
             except _TooMany:
                 route = "dense"
+            else:
+                # eigenvalues alone: Krylov made the vectors anyway, but nothing of the
+                # damped problem (residuals, the gathered vectors) is computed from them
+                X = X if vectors else None
         if route == "dense":
             w0, X = self._dense(request, vectors, zero)
         omega, src = proportional_roots(w0, prob.xi, zero)

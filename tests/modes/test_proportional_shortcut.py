@@ -163,6 +163,21 @@ def test_sparse_route_gives_exactly_the_nearest_modes(sparse, xi):
         assert ms.backward_error.max() <= accepted_error(1e-10)
 
 
+def test_sparse_route_eigenvalues_alone(sparse):
+    """errors=False on the EPS route: the same roots, nothing of the damped problem
+    computed (NaN backward errors, said in the provenance)."""
+    xi = 0.3
+    p = diagonal_problem(xi)
+    t = exact_half(W0, xi)[40] + 0.01 - 0.02j
+    full = solve_modes(p, nev=12, target=t)
+    alone = solve_modes(p, nev=12, target=t, vectors=False, errors=False)
+    assert alone.method == full.method == "proportional:eps"
+    assert alone.vectors is None and np.all(np.isnan(alone.backward_error))
+    assert "not computed" in json.loads(alone.provenance)["backward_error"]
+    # the same Krylov solve maps to the same roots, bit for bit
+    assert np.array_equal(np.sort_complex(alone.omega), np.sort_complex(full.omega))
+
+
 def test_sparse_route_windows_are_exact_and_counted(sparse):
     xi = 0.3
     p = diagonal_problem(xi)
