@@ -15,6 +15,12 @@ Full run on the shipped N = 400 packing (quick: N = 14):
 4. frictionless (3 dof per grain) instead of frictional (6): the same 50-mode request;
 5. a trajectory under proportional damping (one mode over 20 values of xi): the closed
    form against the continuation (when ``granslepc.continuation`` is on this commit).
+
+Beside the proportional 50-mode row, its bound: both routes are one MUMPS LU of an
+n x n shift (K - sigma M, P(sigma): the same sparsity) and a shift-and-invert Krylov
+solve, so the shortcut cannot beat the PEP by more than the bare PEP solve over the bare
+undamped EPS solve; each is timed alone (SLEPc with granslepc's settings, no
+post-processing), and the factorizations alone.
 """
 
 from __future__ import annotations
@@ -81,6 +87,7 @@ def run(ctx):
     ctx.say(f"proportional shortcut, {nev} modes of {N} frictional: {r['seconds']:.3f} s vs PEP "
             f"{r['replaced_seconds']:.3f} s ({r['speedup']:.1f}x), error against the exact "
             f"roots {r['max_error']:.1e} (PEP {r['replaced_max_error']:.1e})")
+    _bound(ctx, p_stick, t, nev, repeat)
     near = np.sort(exact[0].real[np.argsort(np.abs(exact[0] - t))[:nev]])
     a, b = 0.5 * (near[1] + near[2]) * fu, 0.5 * (near[-3] + near[-2]) * fu
     pair("proportional: a window (undamped EPS vs marched PEP)",
@@ -177,3 +184,87 @@ def _trajectory(ctx, N, repeat):
         eta = float(np.nanmax(tr.backward_error))
         ctx.check(eta <= accepted_error(1e-10), f"trajectory {tr.method}: backward error "
                   f"{eta:.1e} <= {accepted_error(1e-10):.0e}")
+
+
+def _bare_eps(prob, nev, shift, tol):
+    """SLEPc's EPS alone, as the shortcut configures it: ``nev`` pairs of K x = w2 M x
+    nearest ``shift`` (GHEP, Krylov-Schur, shift-and-invert by MUMPS). Returns nconv."""
+    from granslepc._petsc import PETSc, SLEPc
+    from granslepc.modes._slepc import factor_defaults, targeted_eps
+    eps = SLEPc.EPS().create(prob.comm)
+    eps.setOptionsPrefix("bench_bare_")
+    eps.setOperators(prob.K, prob.M)
+    eps.setProblemType(SLEPc.EPS.ProblemType.GHEP)
+    targeted_eps(eps, nev=nev, ncv_max=prob.n, tol=tol, target=shift)
+    eps.setPurify(False)
+    opts = PETSc.Options()
+    own = {f"bench_bare_{k}": v for k, v in factor_defaults(prob.n).items()}
+    for k, v in own.items():
+        opts.setValue(k, str(v))
+    try:
+        eps.setFromOptions()
+        eps.solve()
+        return eps.getConverged()
+    finally:
+        for k in own:
+            opts.delValue(k)
+        eps.destroy()
+
+
+def _bare_lu(prob, A):
+    """One MUMPS LU of A alone (the shortcut's and the PEP's factorization)."""
+    from granslepc._petsc import PETSc
+    from granslepc.modes._slepc import DEFAULT_LU, factor_defaults
+    ksp = PETSc.KSP().create(prob.comm)
+    ksp.setType(PETSc.KSP.Type.PREONLY)
+    pc = ksp.getPC()
+    pc.setType(PETSc.PC.Type.LU)
+    pc.setFactorSolverType(DEFAULT_LU)
+    ksp.setOptionsPrefix("bench_bare_")
+    opts = PETSc.Options()
+    own = {f"bench_bare_{k[len('st_'):]}": v for k, v in factor_defaults(prob.n).items()}
+    for k, v in own.items():
+        opts.setValue(k, str(v))
+    try:
+        ksp.setOperators(A)
+        ksp.setFromOptions()
+        ksp.setUp()
+    finally:
+        for k in own:
+            opts.delValue(k)
+        ksp.destroy()
+
+
+def _bound(ctx, prob, t, nev, repeat):
+    """The shortcut's bound (module doc): bare factorizations and bare Krylov solves."""
+    from granslepc.modes import PEPSolver, accepted_error
+    tol = accepted_error(1e-10)  # what both routes ask SLEPc for at solve_modes' tol
+    c2 = float(abs(t * t / (1 - 1j * prob.xi * t)))  # omega_0^2 of a mode at t
+    shifted = prob.K.copy()
+    shifted.axpy(-c2, prob.M)
+    P = prob.evaluate(t)
+    t_lu_k, _ = best_of(lambda: _bare_lu(prob, shifted), repeat)
+    t_lu_p, _ = best_of(lambda: _bare_lu(prob, P), repeat)
+    shifted.destroy()
+    P.destroy()
+    t_eps, _ = best_of(lambda: _bare_eps(prob, nev, c2, tol), repeat)
+
+    def pep():
+        solver = PEPSolver(prob)
+        try:
+            return solver.solve(t, nev, tol=tol)
+        finally:
+            solver.destroy()
+
+    t_pep, _ = best_of(pep, repeat)
+    fig = "proportional_bound"
+    ctx.figure(fig, title=f"the proportional shortcut's bound: {nev} pairs, bare SLEPc solves "
+               f"and bare MUMPS factorizations (n = {prob.n})")
+    for what, sec in (("MUMPS LU of K - sigma M alone", t_lu_k),
+                      ("MUMPS LU of P(sigma) alone", t_lu_p),
+                      (f"SLEPc EPS alone, {nev} undamped pairs", t_eps),
+                      (f"SLEPc PEP alone (PEPSolver.solve), {nev} pairs", t_pep)):
+        ctx.row(fig, what=what, seconds=sec)
+    ctx.say(f"proportional shortcut's bound: bare PEP {t_pep:.3f} s / bare EPS {t_eps:.3f} s = "
+            f"{t_pep / t_eps:.1f}x (the factorizations alone: {t_lu_k:.3f} s and "
+            f"{t_lu_p:.3f} s)")
