@@ -13,20 +13,21 @@ and the effective mass is ``M~(omega) = F/a - M_c = sum_i m_i u_{i,z} / W``
 Two ways to compute it, which must agree to solver precision:
 
 - ``method="direct"``: the linear system H(omega) u = f_w(omega) at every
-  frequency, solved to the residual of a sparse LU solve (PETSc KSP, options
-  prefix ``gs_meff_``): the frequencies are taken in increasing order, each
-  solve is GMRES preconditioned by a MUMPS factorization of H at an earlier
-  frequency (complex-symmetric LDL^T; renewed when the solves slow down, and
-  whenever one does not converge) and started from the best combination of
-  the last few solutions, so that a factorization serves many frequencies and
-  a solve takes one to three triangular solves (see :class:`_FrequencySolver`;
-  ``-gs_meff_ksp_type preonly`` gives one factorization per frequency). The
-  matrix and its nonzero pattern are kept, so the symbolic analysis is done
-  once. The frequencies are split across groups of MPI ranks
-  (:func:`granslepc._mpi.split`) in contiguous ranges, each group solving its
-  range on its own copy of H, or solved one after the other as one distributed
-  problem (``groups=1``); the results are gathered in frequency order on every
-  rank.
+  frequency, solved to the backward error of a sparse LU solve (PETSc KSP,
+  options prefix ``gs_meff_``): the frequencies are taken in increasing order,
+  each solve starts from the best combination of the last few solutions,
+  checked on its true residual, and corrected when needed by FGMRES
+  preconditioned by a MUMPS factorization of H at an earlier frequency
+  (complex-symmetric LDL^T; renewed when the corrections slow down, and
+  whenever one does not converge), so that a factorization serves many
+  frequencies and a solve takes about one triangular solve (see
+  :class:`_FrequencySolver`; ``-gs_meff_ksp_type preonly`` gives one
+  factorization per frequency). The matrix and its nonzero pattern are kept,
+  so the symbolic analysis is done once. The frequencies are split across
+  groups of MPI ranks (:func:`granslepc._mpi.split`) in contiguous ranges,
+  each group solving its range on its own copy of H, or solved one after the
+  other as one distributed problem (``groups=1``); the results are gathered in
+  frequency order on every rank.
 - ``method="modal"``: from the eigenpairs ``P(omega_n) x_n = 0`` of
   ``P(omega) = omega^2 M + i omega B - K = -H(omega)``. M, B, K are real
   symmetric, so with the complex-symmetric normalization
@@ -91,9 +92,13 @@ ZERO_COUPLING = 1e-6
 #: Backward error above which a pair is taken not to belong to the model.
 FOREIGN_ETA = 1e-6
 
-#: A direct solve stops at ||H u - f||_2 <= RESIDUAL_TOL ||f||_2: what a fresh LU solve
-#: gives (LU with pivoting: a backward error of a few eps).
-RESIDUAL_TOL = 1e-15
+#: A direct solve stops at the normwise backward error
+#: ||H u - f||_2 / (||H|| ||u||_2 + ||f||_2) <= RESIDUAL_ETA: one unit roundoff, the
+#: backward error of a backward-stable LU solve (fresh MUMPS solves reach 0.2 eps on the
+#: shipped packings), so that M~ is as accurate as from an LU solve per frequency
+#: (measured on N = 400, 2000 frequencies: within 6e-15 of max |M~| of fresh MUMPS solves,
+#: as close as two LU packages are to each other; 4 eps gave 1e-12 at low frequency).
+RESIDUAL_ETA = float(np.finfo(float).eps)
 
 #: A solve that needed more Krylov iterations than this renews the factorization for
 #: the next frequency (on the shipped N = 400 packing an iteration costs 1/12 (slip) to
@@ -104,8 +109,10 @@ REUSE_ITERATIONS = 2
 MAX_ITERATIONS = 12
 FRESH_ITERATIONS = 4
 
-#: Recent solutions whose best combination starts the next solve.
-GUESS_DEPTH = 4
+#: Recent solutions whose best combination starts the next solve (4 left the starting
+#: residual at ~1e-13 relative on the shipped N = 400 packing, 8 reaches ~1e-14; 12 and 16
+#: were no better).
+GUESS_DEPTH = 8
 
 #: Largest backward error accepted from a direct solve (LU with partial pivoting
 #: gives ~ n eps; MUMPS's static pivoting can lose a few digits more).
@@ -402,21 +409,34 @@ class _FrequencySolver:
 
     Built from this rank's rows of K, B, M (scipy CSR with global columns) and
     the local entries of the wall vectors; one AIJ matrix holds the union of
-    their patterns and its values are overwritten per frequency. The solve
-    (PETSc KSP, options prefix as given) is GMRES, right-preconditioned by a
+    their patterns and its values are overwritten per frequency (in place on
+    one rank: the matrix shares the value array, no copy per frequency). The
+    solve (PETSc KSP, options prefix as given) is FGMRES, preconditioned by a
     MUMPS factorization of H at an earlier frequency of the sweep: LDL^T by
     default (H is complex symmetric, ``H^T = H``; MUMPS's symmetric mode
     factors exactly that, PETSc refuses it only for a Hermitian matrix), LU
     with another package. The symbolic analysis is done once; a new numeric
     factorization is made when the last solve needed more than
     ``REUSE_ITERATIONS`` Krylov iterations, and whenever a solve with the old
-    one does not converge within ``MAX_ITERATIONS``. Every solve starts from
-    the combination of the last ``GUESS_DEPTH`` solutions that minimizes the
-    residual (frequencies close together have nearly the same response), and
-    stops at ``||H u - f||_2 <= RESIDUAL_TOL ||f||_2``, the residual of a
-    fresh LU solve; a solve with a fresh factorization is accepted as the LU
-    solve would be (backward error <= DIRECT_ETA). ``-<prefix>ksp_type
-    preonly`` restores one factorization per frequency. Collective on comm.
+    one does not converge within ``MAX_ITERATIONS``.
+
+    Every solve starts from the combination u0 = V y of the last
+    ``GUESS_DEPTH`` solutions V that minimizes ||H V y - f||_2 (frequencies
+    close together have nearly the same response). The products K V, B V
+    (and M V, M as its diagonal when it is diagonal) are kept, so that
+    ``H(w) V = K V - w^2 M V - i w B V`` costs no sparse product. The true
+    residual of u0 comes from K u0 and B u0 (one pass over the pattern on one
+    rank), the products the basis keeps; u0 is accepted when
+
+        eta = ||H u - f||_2 / (||H|| ||u||_2 + ||f||_2) <= RESIDUAL_ETA,
+
+    with ||H|| <= ||K||_inf + |w| ||B||_inf + w^2 ||M||_inf (an upper bound of
+    the 2-norm of the complex-symmetric H); otherwise the correction
+    ``H d = f - H u0`` is solved by the Krylov method from d = 0 and the true
+    residual of u0 + d is checked the same way (at most twice). A sweep of
+    closely spaced frequencies then costs about one triangular solve and a few
+    sparse products per frequency. ``-<prefix>ksp_type preonly`` restores one
+    factorization    and one triangular solve per frequency. Collective on comm.
     """
 
     def __init__(self, comm, K, B, M, kw, bw, mw, prefix, parameters):
@@ -425,27 +445,51 @@ class _FrequencySolver:
         self.mpi = comm.tompi4py()
         n = K.shape[1]
         nloc = K.shape[0]
-        lo = self.mpi.exscan(nloc) if comm.getSize() > 1 else 0
-        indptr, indices, (self._k, self._b, self._m) = _on_union((K, B, M), int(lo or 0))
+        lo = int(self.mpi.exscan(nloc) or 0) if comm.getSize() > 1 else 0
+        indptr, indices, (self._k, self._b, self._m) = _on_union((K, B, M), lo)
         self._ip = indptr.astype(PETSc.IntType)
         self._ii = indices.astype(PETSc.IntType)
         self._data = np.zeros(indices.size, dtype=PETSc.ScalarType)
+        self._mpos = np.flatnonzero(self._m)
+        self._mval = self._m[self._mpos]
+        # on one rank the matrices share their value arrays (MatCreateSeqAIJWithArrays):
+        # a frequency's values are written in place and assemble() marks the change
+        self._shared = comm.getSize() == 1
 
-        def matrix():
-            A = PETSc.Mat().createAIJ(((nloc, n), (nloc, n)),
-                                      csr=(self._ip, self._ii, self._data), comm=comm)
-            A.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
+        def matrix(values):
+            if self._shared:
+                A = PETSc.Mat().createAIJWithArrays(((nloc, n), (nloc, n)),
+                                                    (self._ip, self._ii, values), comm=comm)
+            else:
+                A = PETSc.Mat().createAIJ(((nloc, n), (nloc, n)),
+                                          csr=(self._ip, self._ii, values), comm=comm)
+                A.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
             A.assemble()
             A.setOption(PETSc.Mat.Option.SYMMETRIC, True)  # complex symmetric, not Hermitian
             return A
 
-        self.H = matrix()  # the operator at the current frequency
-        self.P = matrix()  # the matrix of the factorization in use
+        self.H = matrix(self._data)  # the operator at the current frequency
+        self._pdata = np.zeros_like(self._data)
+        self.P = matrix(self._pdata)  # the matrix of the factorization in use
+        # K and B apart, for the products of each solution
+        self._kdata = self._k.astype(PETSc.ScalarType)
+        self._bdata = self._b.astype(PETSc.ScalarType)
+        self.Kmat = matrix(self._kdata)
+        self.Bmat = matrix(self._bdata)
+        self._mdiag = _local_diagonal(M, lo)
+        if self._mdiag is None:
+            self._mmdata = self._m.astype(PETSc.ScalarType)
+            self.Mmat = matrix(self._mmdata)
+        else:
+            self.Mmat = None
+        if self._shared:
+            self._ip64, self._ii64 = indptr.astype(np.int64), indices.astype(np.int64)
+            self._kx, self._bx = np.empty((nloc, 2)), np.empty((nloc, 2))
         self._kw, self._bw = kw, bw
         self.f = self.H.createVecLeft()
         self.u = self.H.createVecRight()
         self.r = self.H.createVecLeft()
-        self._work = self.H.createVecRight()
+        self._work = self.H.createVecLeft()
         self.weights = self.H.createVecLeft()
         self.weights.getArray()[:] = mw
         self._norm_parts = [self.mpi.allreduce(_inf_norm(X), op=_max()) for X in (K, B, M)]
@@ -455,8 +499,10 @@ class _FrequencySolver:
                      for k in ("pc_type", "pc_factor_mat_solver_type")}
             ksp = PETSc.KSP().create(comm)
             ksp.setOptionsPrefix(prefix)
-            ksp.setType(PETSc.KSP.Type.GMRES)
-            ksp.setPCSide(PETSc.PC.Side.RIGHT)  # the residual GMRES minimizes is H u - f
+            # flexible GMRES keeps the preconditioned vectors: the solution needs no
+            # triangular solve after the last iteration (GMRES right-preconditioned does)
+            ksp.setType(PETSc.KSP.Type.FGMRES)
+            ksp.setPCSide(PETSc.PC.Side.RIGHT)  # the residual minimized is H d - r
             ksp.setTolerances(rtol=0.0, atol=0.0, max_it=MAX_ITERATIONS)
             pc = ksp.getPC()
             package = given["pc_factor_mat_solver_type"] or "mumps"
@@ -465,30 +511,71 @@ class _FrequencySolver:
             pc.setFactorSolverType(package)
             ksp.setOperators(self.H, self.P)
             ksp.setFromOptions()
+            ksp.setInitialGuessNonzero(False)
         self.ksp = ksp
         self.recycle = ksp.getType() != PETSc.KSP.Type.PREONLY
         self.options = {"ksp_type": ksp.getType(), "pc_type": pc.getType(),
                         "pc_factor_mat_solver_type": pc.getFactorSolverType()
                         if pc.getType() in ("lu", "cholesky") else None}
         self._fresh = True  # no factorization yet
-        self._basis = []  # recent solutions (local rows)
+        # recent solutions V and their products K V, M V, B V (local rows), a ring of
+        # GUESS_DEPTH columns each
+        self._basis = np.zeros((4, nloc, GUESS_DEPTH), complex)
+        self._kept = 0  # columns filled
+        self._next = 0  # the column the next solution goes to
+        self._W = np.empty((nloc, GUESS_DEPTH), complex)
         self.factorizations = 0
         self.iterations = 0
         self.last_eta = np.nan
 
     # ------------------------------------------------------------------ helpers
-    def _guess(self, f):
-        """Initial guess: the combination of recent solutions with least residual ||H V y - f||."""
-        if not self._basis:
-            return np.zeros_like(f)
-        W = np.empty((f.size, len(self._basis)), complex)
-        for j, v in enumerate(self._basis):
-            self._work.setArray(v)
-            self.H.mult(self._work, self.r)
-            W[:, j] = self.r.getArray()
-        V = np.column_stack(self._basis)
+    def _products(self, u):
+        """(K u, M u, B u) of a local array u, local rows.
+
+        On one rank K u and B u are one pass over the union pattern
+        (:func:`_two_products`, u read as its real and imaginary columns).
+        """
+        if self._shared:
+            _two_products(self._ip64, self._ii64, self._k, self._b,
+                          u.view(np.float64).reshape(-1, 2), self._kx, self._bx)
+            ku, bu = self._kx.view(complex)[:, 0].copy(), self._bx.view(complex)[:, 0].copy()
+            mu = self._mdiag * u if self._mdiag is not None else None
+            if mu is not None:
+                return ku, mu, bu
+        self._work.setArray(u)
+        out = []
+        for A in (self.Kmat, self.Mmat, self.Bmat):
+            if A is None:
+                out.append(self._mdiag * u)
+                continue
+            A.mult(self._work, self.r)
+            out.append(self.r.getArray().copy())
+        if self._shared:
+            out[0], out[2] = ku, bu
+        return out
+
+    def _residual(self, w, f, u):
+        """((K u, M u, B u), f - H(w) u): the true residual and the products kept for V."""
+        products = self._products(u)
+        return products, f - (products[0] - (w * w) * products[1] - (1j * w) * products[2])
+
+    def _norm(self, v) -> float:
+        """Global 2-norm of a local array."""
+        s = float(np.vdot(v, v).real)
+        return math.sqrt(self.mpi.allreduce(s) if self.mpi.size > 1 else s)
+
+    def _guess(self, w, f):
+        """The combination u0 = V y of recent solutions with least ||H V y - f||_2."""
+        m = self._kept
+        V, KV, MV, BV = (X[:, :m] for X in self._basis)
+        W = self._W[:, :m]
+        np.multiply(MV, -w * w, out=W)
+        W += KV
+        W -= (1j * w) * BV
         if self.mpi.size == 1:
-            y = np.linalg.lstsq(W, f, rcond=None)[0]
+            # rcond at rounding level: the solutions of neighbouring frequencies are
+            # nearly parallel and their small singular directions carry the extrapolation
+            y = np.linalg.lstsq(W, f, rcond=W.shape[1] * np.finfo(float).eps)[0]
         else:  # normal equations: an initial guess need not be more accurate than sqrt(eps)
             G = self.mpi.allreduce(W.conj().T @ W)
             g = self.mpi.allreduce(W.conj().T @ f)
@@ -497,16 +584,18 @@ class _FrequencySolver:
             y = Q[:, keep] @ ((Q[:, keep].conj().T @ g) / lam[keep])
         return V @ y
 
-    def _krylov(self, fnorm, fresh):
-        """GMRES from the initial guess in self.u; (converged, PETSc error or None)."""
+    def _krylov(self, r, fresh, atol):
+        """FGMRES for H d = r from d = 0, into self.u; (converged, PETSc error or None)."""
         from ._petsc import PETSc
         if fresh:
-            self.P.setValuesCSR(self._ip, self._ii, self._data)
+            np.copyto(self._pdata, self._data) if self._shared else \
+                self.P.setValuesCSR(self._ip, self._ii, self._data)
             self.P.assemble()
             self.factorizations += 1
         if self.recycle:
-            self.ksp.setTolerances(atol=RESIDUAL_TOL * fnorm,
+            self.ksp.setTolerances(atol=atol,
                                    max_it=FRESH_ITERATIONS if fresh else MAX_ITERATIONS)
+        self.f.setArray(r)
         self.ksp.setOperators(self.H, self.P)
         try:
             self.ksp.solve(self.f, self.u)
@@ -518,25 +607,59 @@ class _FrequencySolver:
     # -------------------------------------------------------------------- solve
     def solve(self, w: float) -> complex:
         """Sum_i m_i u_i,z of H(w) u = f_w(w), reduced units; w reduced. Collective."""
-        from ._petsc import PETSc
-        np.subtract(self._k, w * w * self._m, out=self._data)
-        self._data -= (1j * w) * self._b
-        self.H.setValuesCSR(self._ip, self._ii, self._data)
-        self.H.assemble()
+        # H's values, in place and without temporaries: M has few entries (its diagonal)
+        np.multiply(self._b, -1j * w, out=self._data)
+        self._data += self._k
+        self._data[self._mpos] -= (w * w) * self._mval
+        if not self._shared:
+            self.H.setValuesCSR(self._ip, self._ii, self._data)
+        self.H.assemble()  # on one rank the values changed in place: a new state
         f = -(self._kw - 1j * w * self._bw)
-        self.f.setArray(f)
-        fnorm = self.f.norm()
+        fnorm = self._norm(f)
+        nk, nb, nm = self._norm_parts
+        normH = nk + abs(w) * nb + w * w * nm
+        if self.recycle and self._kept:
+            u = self._guess(w, f)
+            products, r = self._residual(w, f, u)
+        else:
+            u, products, r = np.zeros_like(f), None, f  # u = 0: r = f exactly
         fresh = self._fresh or not self.recycle
+        iterations, corrections = 0, 0
+        while True:
+            eta = self._norm(r) / (normH * self._norm(u) + fnorm)
+            if (products is not None and eta <= RESIDUAL_ETA) or \
+                    corrections == (2 if self.recycle else 1):
+                break
+            # the Krylov residual is an estimate: aim below the target by a margin
+            d, used = self._correction(w, r, fresh, 0.5 * RESIDUAL_ETA * (
+                normH * self._norm(u) + fnorm))
+            u = u + d
+            iterations += used
+            corrections += 1
+            products, r = self._residual(w, f, u)
+        if not eta <= DIRECT_ETA:
+            raise AccuracyError(f"the LU solve of H(omega) at omega = {w:.6g} (reduced) has "
+                                f"backward error {eta:.2e} > {DIRECT_ETA:g}: H is nearly "
+                                "singular there")
+        self.last_eta = float(eta)
+        self._fresh = iterations > REUSE_ITERATIONS
         if self.recycle:
-            self.ksp.setInitialGuessNonzero(True)
-            guess = self._guess(f)
-            self.u.setArray(guess)
-        converged, error = self._krylov(fnorm, fresh)
+            for X, v in zip(self._basis, (u, *products), strict=True):
+                X[:, self._next] = v
+            self._next = (self._next + 1) % GUESS_DEPTH
+            self._kept = min(self._kept + 1, GUESS_DEPTH)
+        self.u.setArray(u)
+        return complex(self.weights.tDot(self.u))
+
+    def _correction(self, w, r, fresh, atol):
+        """(d, iterations): the Krylov solution of H d = r, with a fresh factorization if needed."""
+        from ._petsc import PETSc
+        converged, error = self._krylov(r, fresh, atol)
+        iterations = self.ksp.getIterationNumber()
         if not converged and not fresh:
             # the old factorization does not carry this frequency: a fresh one
-            fresh = True
-            self.u.setArray(guess)
-            converged, error = self._krylov(fnorm, fresh)
+            converged, error = self._krylov(r, True, atol)
+            iterations += self.ksp.getIterationNumber()
         if error is not None:
             raise InputError(f"H(omega) could not be factorized at omega = {w:.6g} (reduced "
                              f"units): {error}; it is singular at an undamped mode frequency "
@@ -548,27 +671,21 @@ class _FrequencySolver:
             raise InputError(f"the LU solve of H(omega) failed at omega = {w:.6g} (reduced "
                              f"units), KSP reason {reason}: H is singular there (an undamped "
                              "mode frequency, or a floppy packing)")
-        # backward error of the solve, infinity norms (cheap: one product)
-        self.H.mult(self.u, self.r)
-        self.r.axpy(-1.0, self.f)
-        nk, nb, nm = self._norm_parts
-        normH = nk + abs(w) * nb + w * w * nm
-        eta = self.r.norm(PETSc.NormType.INFINITY) / (
-            normH * self.u.norm(PETSc.NormType.INFINITY) + self.f.norm(PETSc.NormType.INFINITY))
-        if not eta <= DIRECT_ETA:
-            raise AccuracyError(f"the LU solve of H(omega) at omega = {w:.6g} (reduced) has "
-                                f"backward error {eta:.2e} > {DIRECT_ETA:g}: H is nearly "
-                                "singular there")
-        self.last_eta = float(eta)
-        self._fresh = self.ksp.getIterationNumber() > REUSE_ITERATIONS
-        if self.recycle:
-            self._basis = (self._basis + [self.u.getArray().copy()])[-GUESS_DEPTH:]
-        return complex(self.weights.tDot(self.u))
+        return self.u.getArray().copy(), iterations
 
     def destroy(self):
-        for obj in (self.ksp, self.H, self.P, self.f, self.u, self.r, self._work,
-                    self.weights):
-            obj.destroy()
+        for obj in (self.ksp, self.H, self.P, self.Kmat, self.Mmat, self.Bmat, self.f,
+                    self.u, self.r, self._work, self.weights):
+            if obj is not None:
+                obj.destroy()
+
+
+def _local_diagonal(A, row_offset):
+    """The diagonal of this rank's rows of A (global columns) if A is diagonal, else None."""
+    rows = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr)) + row_offset
+    if A.nnz == A.shape[0] and (A.indices == rows).all():
+        return A.data.astype(complex)
+    return None
 
 
 def _inf_norm(A) -> float:
@@ -950,8 +1067,9 @@ def effective_mass(model, omega, *, method="direct", modes=None, comm=None, grou
 
     Notes
     -----
-    Collective on the model's communicator. The direct cost is one to three
-    triangular solves with a factorization of H per frequency, plus a numeric
+    Collective on the model's communicator. The direct cost is zero to two
+    triangular solves with a factorization of H per frequency (about one on
+    a closely spaced sweep) and two to four sparse products, plus a numeric
     factorization every few (closely spaced) to every (widely spaced)
     frequencies; ``info`` counts both ("factorizations",
     "krylov_iterations"). The modal cost is two sparse products with the
