@@ -16,8 +16,11 @@ Parts (each prints its numbers and the ratio to its same-run baseline):
   that is too slow for the test suite).
 - ``dem``: the shipped N = 14 packing, frictionless, xi = 0.08 ms: one broadband
   (chirp) run over [2.5e4, 4e5] rad/s against a 50-frequency sinusoidal sweep
-  over the same band, at the same 50 frequencies. Goal: >= 20x cheaper; their
-  agreement and each one's against the frequency domain are printed.
+  over the same band, at the same 50 frequencies, both with ``shake``'s
+  defaults (every run repeated at half the amplitude for the linearity check;
+  the broadband's run of the packing left alone serves both of its runs), then
+  both without the check. Goal: >= 20x cheaper; their agreement and each
+  one's against the frequency domain are printed.
 - ``fig2``: the paper's Fig. 2 comparison on the shipped N = 400 packing
   (frictionless), xi = 0.08 and 0.8 ms: broadband DEM over [1.5e3, 3e4] rad/s
   (with the halved-amplitude linearity check) and 4 sinusoidal runs, against
@@ -117,27 +120,39 @@ def part_dem(xi=8e-5, band=(2.5e4, 4e5), n_freq=50):
     packing = _load(14)
     d = Damping("contact", xi)
     granslepc.shake(packing, damping=d, omega=[5e4], check_linearity=False)  # compile
-    t0 = time.perf_counter()
-    broad = granslepc.shake(packing, damping=d, band=band, points=n_freq,
-                            check_linearity=False)
-    t_broad = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    sweep = granslepc.shake(packing, damping=d, omega=broad.omega, check_linearity=False)
-    t_sweep = time.perf_counter() - t0
-    fd = granslepc.effective_mass(LinearModel.from_packing(packing, damping=d), broad.omega)
-    scale = np.abs(fd.mass)
-    a = float((np.abs(broad.mass - sweep.mass) / np.abs(sweep.mass)).max())
-    eb = float((np.abs(broad.mass - fd.mass) / scale).max())
-    es = float((np.abs(sweep.mass - fd.mass) / scale).max())
-    steps_sweep = sum(r["steps"] for r in sweep.info["runs"])
-    print(f"[dem] N=14 slip xi={xi * 1e3:g} ms, band {band[0]:g}-{band[1]:g} rad/s, "
-          f"{broad.omega.size} frequencies: broadband {t_broad:.2f} s ({broad.info['steps']} "
-          f"steps), sinusoidal sweep {t_sweep:.2f} s ({steps_sweep} steps) -> broadband "
-          f"{t_sweep / t_broad:.1f}x cheaper (goal >= 20x; "
-          f"{steps_sweep / broad.info['steps']:.1f}x "
-          f"in steps); broadband vs sinusoidal max {100 * a:.3f} % (goal 2 %), vs frequency "
-          f"domain: broadband {100 * eb:.3f} %, sinusoidal {100 * es:.3f} %", flush=True)
-    return dict(broad_s=t_broad, sweep_s=t_sweep, agreement=a, broad_vs_fd=eb, sweep_vs_fd=es)
+    fd = None
+    out = {}
+    # as a user runs them, shake's defaults on both sides (each run repeated at W/2 for
+    # the linearity check), then both without the check
+    for label, lin in (("defaults", True), ("no linearity check", False)):
+        t0 = time.perf_counter()
+        broad = granslepc.shake(packing, damping=d, band=band, points=n_freq,
+                                check_linearity=lin)
+        t_broad = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        sweep = granslepc.shake(packing, damping=d, omega=broad.omega, check_linearity=lin)
+        t_sweep = time.perf_counter() - t0
+        if fd is None:
+            fd = granslepc.effective_mass(LinearModel.from_packing(packing, damping=d),
+                                          broad.omega)
+        scale = np.abs(fd.mass)
+        a = float((np.abs(broad.mass - sweep.mass) / np.abs(sweep.mass)).max())
+        eb = float((np.abs(broad.mass - fd.mass) / scale).max())
+        es = float((np.abs(sweep.mass - fd.mass) / scale).max())
+        runs = 2 if lin else 1
+        steps_sweep = runs * sum(r["steps"] for r in sweep.info["runs"])
+        steps_broad = (runs + 1) * broad.info["steps"]  # and the packing left alone
+        print(f"[dem] N=14 slip xi={xi * 1e3:g} ms, band {band[0]:g}-{band[1]:g} rad/s, "
+              f"{broad.omega.size} frequencies, {label}: broadband {t_broad:.3f} s "
+              f"({runs + 1} runs of {broad.info['steps']} steps, record "
+              f"{1e3 * broad.info['steps'] * broad.info['dt']:.2f} ms), sinusoidal sweep "
+              f"{t_sweep:.2f} s ({steps_sweep} steps) -> broadband {t_sweep / t_broad:.1f}x "
+              f"cheaper (goal >= 20x; {steps_sweep / steps_broad:.1f}x in steps); broadband "
+              f"vs sinusoidal max {100 * a:.3f} % (goal 2 %), vs frequency domain: broadband "
+              f"{100 * eb:.3f} %, sinusoidal {100 * es:.3f} %", flush=True)
+        out[label] = dict(broad_s=t_broad, sweep_s=t_sweep, agreement=a, broad_vs_fd=eb,
+                          sweep_vs_fd=es)
+    return out
 
 
 def part_fig2(xis=(8e-5, 8e-4), band=(1.5e3, 3e4), points=60):

@@ -24,9 +24,18 @@ Two drives:
   from the FFT of the force minus that of the packing left alone (the static
   weight and the relaxation of the file's residual imbalance, which would
   swamp the signal at the lowest frequencies), tail-tapered over its last 10
-  %, and of the
-  prescribed wall displacement (zero-padded to a power of two), at the FFT
-  bins in the band.
+  %, and of the prescribed wall displacement (zero-padded to a power of two),
+  at the FFT bins in the band. The record starts at rest and ends with the
+  response decayed, so the ratio of the zero-padded transforms is the
+  transfer function of the (linear, time-invariant) discrete dynamics at any
+  bin: the record length is set by the decay of the transients, not by the
+  frequency resolution, and the chirp need only be long enough for its
+  spectrum to cover the band (default half a period of a/1.6: the wait for
+  the transients, ``decay`` e-folds, is then most of the run, as it is of
+  every sinusoidal run). The step resolves b as a sinusoidal run at b does
+  (``steps_per_period``); above b, in the chirp's upper taper, it need only
+  be stable (each frequency of a linear time-invariant system evolves on its
+  own).
 
 Amplitude: the static overlaps under gravity are ~1 nm with these moduli, so
 the paper's 1 um would open every contact. The default is ``1e-3`` of the
@@ -237,7 +246,7 @@ def _broadband(exp, a, b, W, chirp_periods, points):
     # (the first and last 10 % of its time, 10 % of its log-frequency span each) lie
     # outside the band
     lo, hi = a / CHIRP_MARGIN, b * CHIRP_MARGIN
-    dt = exp.step_for(hi)
+    dt = exp.step_for(b)  # accurate up to b; above it, in the taper, stable
     t_chirp = chirp_periods * 2.0 * math.pi / lo
     t_decay = exp.decay / min(exp.rate(a), exp.rate(b))
     steps = int(math.ceil((t_chirp + t_decay) / dt))
@@ -281,7 +290,7 @@ def _broadband(exp, a, b, W, chirp_periods, points):
 
 def shake(packing, *, damping, omega=None, band=None, amplitude=None, friction="slip", mu=None,
           check_linearity=True, steps_per_period=64, dt=None, dt_safety=0.5, decay=10.0,
-          periods=8, steady_tol=1e-4, max_windows=8, chirp_periods=4, points=256,
+          periods=8, steady_tol=1e-4, max_windows=8, chirp_periods=0.5, points=256,
           on_contact_events="raise", progress=None, comm=None):
     """The effective mass of a packing measured by shaking its cup in the DEM.
 
@@ -321,7 +330,8 @@ def shake(packing, *, damping, omega=None, band=None, amplitude=None, friction="
         Sinusoidal: windows until two consecutive ones agree to ``steady_tol``
         (relative), at most ``max_windows`` (then ConvergenceError).
     chirp_periods : float
-        Broadband: chirp duration in periods of the band's lowest frequency.
+        Broadband: chirp duration in periods of its lowest frequency a / 1.6
+        (the record is this plus the decay of the transients).
     on_contact_events : {"raise", "report"}
         What to do when contacts open or slip during a run.
     progress : callable, optional
