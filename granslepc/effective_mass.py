@@ -102,8 +102,9 @@ RESIDUAL_ETA = float(np.finfo(float).eps)
 
 #: A solve that needed more Krylov iterations than this renews the factorization for
 #: the next frequency (on the shipped N = 400 packing an iteration costs 1/12 (slip) to
-#: 1/25 (stick) of a factorization; 2 was the fastest of 2, 3, 5, 8 on both).
-REUSE_ITERATIONS = 2
+#: 1/25 (stick) of a factorization; with the guesses from GUESS_DEPTH solutions, 1 was
+#: the fastest of 1, 2, 3 on both: 2000 frequencies, stick 4.7, 6.2, 9 ms per frequency).
+REUSE_ITERATIONS = 1
 
 #: Krylov iterations allowed with an earlier factorization, and with a fresh one.
 MAX_ITERATIONS = 12
