@@ -434,7 +434,9 @@ class _FrequencySolver:
     with ||H|| <= ||K||_inf + |w| ||B||_inf + w^2 ||M||_inf (an upper bound of
     the 2-norm of the complex-symmetric H); otherwise the correction
     ``H d = f - H u0`` is solved by the Krylov method from d = 0 and the true
-    residual of u0 + d is checked the same way (at most twice). A sweep of
+    residual of u0 + d is checked the same way (a third correction, if
+    rounding kept two above the target, uses a fresh factorization; a solve
+    is then accepted up to DIRECT_ETA, as an LU solve would be). A sweep of
     closely spaced frequencies then costs about one triangular solve and a few
     sparse products per frequency. ``-<prefix>ksp_type preonly`` restores one
     factorization    and one triangular solve per frequency. Collective on comm.
@@ -629,14 +631,16 @@ class _FrequencySolver:
         while True:
             eta = self._norm(r) / (normH * self._norm(u) + fnorm)
             if (products is not None and eta <= RESIDUAL_ETA) or \
-                    corrections == (2 if self.recycle else 1):
+                    corrections == (3 if self.recycle else 1):
                 break
-            # the Krylov residual is an estimate: aim below the target by a margin
-            d, used = self._correction(w, r, fresh, 0.5 * RESIDUAL_ETA * (
-                normH * self._norm(u) + fnorm))
+            # the Krylov residual is an estimate: aim below the target by a margin; a
+            # third correction (rounding kept the first two above it) refactors here
+            d, used = self._correction(w, r, fresh or corrections == 2, 0.5 * RESIDUAL_ETA
+                                       * (normH * self._norm(u) + fnorm))
             u = u + d
             iterations += used
             corrections += 1
+            fresh = False  # the factorization in use has just served this frequency
             products, r = self._residual(w, f, u)
         if not eta <= DIRECT_ETA:
             raise AccuracyError(f"the LU solve of H(omega) at omega = {w:.6g} (reduced) has "
