@@ -25,8 +25,6 @@ eigensolver fallback. Units are the problem's (reduced for a packing).
 
 from __future__ import annotations
 
-import warnings
-
 import numba as nb
 import numpy as np
 import scipy.linalg as sla
@@ -45,6 +43,9 @@ OPTIONS_PREFIX = "gs_trace_"
 #: LU package: MUMPS pivots, and P(omega) near an eigenvalue is nearly singular
 #: and indefinite by design (PETSc's own LU does not pivot).
 LU_PACKAGE = "mumps"
+
+# LAPACK LU of a complex matrix and solves with it, without scipy's checks around them
+_getrf, _getrs = sla.get_lapack_funcs(("getrf", "getrs"), dtype=complex)
 
 _SUBSET = PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN
 _DIFFERENT = PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN
@@ -90,6 +91,31 @@ def _three_products(indptr, indices, m, c, k, x, mx, cx, kx):  # pragma: no cove
         kx[i] = sk
 
 
+@nb.njit(cache=True)
+def _three_block_products(indptr, indices, m, c, k, X, out):  # pragma: no cover (compiled)
+    """``out[0] = M X, out[1] = C X, out[2] = K X`` for a block X (n, q): one pass."""
+    q = X.shape[1]
+    sm = np.empty(q, np.complex128)
+    sc = np.empty(q, np.complex128)
+    sk = np.empty(q, np.complex128)
+    for i in range(indptr.shape[0] - 1):
+        sm[:] = 0
+        sc[:] = 0
+        sk[:] = 0
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            mp, cp, kp = m[p], c[p], k[p]
+            for col in range(q):
+                xj = X[j, col]
+                sm[col] += mp * xj
+                sc[col] += cp * xj
+                sk[col] += kp * xj
+        for col in range(q):
+            out[0, i, col] = sm[col]
+            out[1, i, col] = sc[col]
+            out[2, i, col] = sk[col]
+
+
 class _Slot:
     """One factorization of P kept for later solves: its matrix, solver and shift."""
 
@@ -130,6 +156,11 @@ class _Family:
     def shift(self):
         """The omega of the current slot's factorization (None before the first)."""
         return self._slot.shift
+
+    def apply_block(self, X):
+        """``(M X, C X, K X)`` for a block of vectors X (n_local, q), each (n_local, q)."""
+        cols = [self.apply(np.ascontiguousarray(X[:, j])) for j in range(X.shape[1])]
+        return tuple(np.column_stack([c[i] for c in cols]) for i in range(3))
 
     def sums(self, *values) -> np.ndarray:
         """Sum over ranks of several local partial sums at once (one allreduce)."""
@@ -209,6 +240,15 @@ class SparseFamily(_Family):
             A.mult(self._xv, y)
             out.append(y.getArray().copy())
         return out
+
+    def apply_block(self, X):
+        """``(M X, C X, K X)`` for a block X (n_local, q): one compiled pass on one process."""
+        if not self._serial:
+            return super().apply_block(X)
+        X = np.ascontiguousarray(X, dtype=complex)
+        out = np.empty((3, *X.shape), complex)
+        _three_block_products(self._ip64, self._ii64, *self._values, X, out)
+        return out[0], out[1], out[2]
 
     def apply_mc(self, x):
         """``(M x, C x)``, local rows."""
@@ -365,17 +405,37 @@ class DenseFamily(_Family):
         M, C, K = (np.asarray(A, float) for A in (M, C, K))
         super().__init__(M.shape[0], MPI.COMM_SELF, norms, frequency_unit)
         self.Md, self.Cd, self.Kd = M, C, K
+        # [M; C; K] stacked: the three products of a complex vector are one real
+        # matrix product with its (real, imaginary) columns, without a complex copy
+        self._stack = np.ascontiguousarray(np.vstack([M, C, K]))
         self.rows = (0, self.n)
         self.is_last = True
         self._petsc = None
 
+    def _products(self, rows, X):
+        """``stack[:rows] @ X`` for complex X (n,) or (n, q), as a complex array."""
+        X = np.ascontiguousarray(X, dtype=complex)
+        q = 1 if X.ndim == 1 else X.shape[1]
+        Y = self._stack[:rows] @ X.view(float).reshape(self.n, 2 * q)
+        return Y.view(complex).reshape((rows,) + X.shape[1:])
+
     def apply(self, x):
         """``(M x, C x, K x)``."""
-        return [self.Md @ x, self.Cd @ x, self.Kd @ x]
+        n = self.n
+        y = self._products(3 * n, x)
+        return [y[:n], y[n:2 * n], y[2 * n:]]
 
     def apply_mc(self, x):
         """``(M x, C x)``."""
-        return [self.Md @ x, self.Cd @ x]
+        n = self.n
+        y = self._products(2 * n, x)
+        return [y[:n], y[n:]]
+
+    def apply_block(self, X):
+        """``(M X, C X, K X)`` for a block X (n, q)."""
+        n = self.n
+        Y = self._products(3 * n, X)
+        return Y[:n], Y[n:2 * n], Y[2 * n:]
 
     def gather(self, x) -> np.ndarray:
         """The vector itself (one process holds all rows)."""
@@ -388,10 +448,9 @@ class DenseFamily(_Family):
     def factor(self, omega, xi):
         """LU (LAPACK getrf) of ``P(omega, xi)``."""
         P = (omega * omega) * self.Md + (1j * omega * xi) * self.Cd - self.Kd
-        with warnings.catch_warnings():  # an exactly zero pivot is reported below
-            warnings.simplefilter("ignore", sla.LinAlgWarning)
-            lu, piv = sla.lu_factor(P, check_finite=False)
-        if not np.all(np.isfinite(lu)) or np.any(np.diag(lu) == 0):
+        lu, piv, info = _getrf(P, overwrite_a=True)
+        # info > 0: an exactly zero pivot; info < 0 cannot happen (valid arguments)
+        if info != 0 or not np.all(np.isfinite(lu)):
             raise SolveFailure(f"P({omega:.6g}) is exactly singular")
         self._slot.ksp = (lu, piv)
         self.factorizations += 1
@@ -400,7 +459,9 @@ class DenseFamily(_Family):
     def solve(self, b) -> np.ndarray:
         """``P^-1 b`` with the last factorization."""
         self.solves += 1
-        return sla.lu_solve(self._slot.ksp, b, check_finite=False)
+        lu, piv = self._slot.ksp
+        x, _ = _getrs(lu, piv, np.asarray(b, complex))
+        return x
 
     def fold_solve(self, s, xi, cols, rows, corner, rhs, rhs_border):
         """Dense counterpart of :meth:`SparseFamily.fold_solve`."""

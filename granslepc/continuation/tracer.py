@@ -87,6 +87,8 @@ __all__ = ["TraceSettings", "ModeTracer"]
 log = logging.getLogger(__name__)
 
 _EPS = np.finfo(float).eps
+#: LAPACK QZ of a complex pencil (the projected problems), without scipy's checks
+_ggev = sla.get_lapack_funcs("ggev", dtype=complex)
 
 
 @dataclass(frozen=True)
@@ -327,6 +329,62 @@ class _NearEP(Exception):
         self.pt, self.prev = pt, prev
 
 
+class _Basis:
+    """An orthonormal search space V (local rows) with M V, C V, K V and its projections.
+
+    ``W`` (4, n_local, size): V, M V, C V, K V column by column; ``P`` (3, size, size):
+    ``V^T M V, V^T C V, V^T K V`` (complex symmetric, no conjugate). :meth:`add`
+    orthonormalizes a vector into V, :meth:`update` computes the products of the
+    columns added since the last update (one block product) and extends the
+    projections by their rows and columns (one sum over ranks). ``real``: the
+    vectors are made real first (an axis branch, where P is real).
+    """
+
+    def __init__(self, fam, size, real):
+        self.fam = fam
+        self.real = real
+        self.W = np.empty((4, fam.rows[1] - fam.rows[0], size), complex)
+        self.P = np.empty((3, size, size), complex)
+        self.q = 0  # columns of V
+        self.done = 0  # columns with products and projections
+
+    def add(self, v) -> bool:
+        """Orthonormalize v against V (classical Gram-Schmidt, twice) and append it.
+
+        False (nothing added) if v is numerically in the span of V, or V is full.
+        """
+        fam, q = self.fam, self.q
+        if q == self.W.shape[2]:
+            return False
+        v = np.asarray(v, complex)
+        if self.real:
+            v = v.real.astype(complex)
+        n0 = np.sqrt(fam.sums(np.vdot(v, v).real)[0].real)
+        if q:
+            V = self.W[0, :, :q]
+            for _ in range(2):  # V^H v as conj(V^T conj(v)): no conjugate copy of V
+                v = v - V @ _allsum(fam, V.T @ v.conj()).conj()
+        nv = np.sqrt(fam.sums(np.vdot(v, v).real)[0].real)
+        if not nv > 1e-8 * n0:
+            return False
+        self.W[0, :, q] = v / nv
+        self.q = q + 1
+        return True
+
+    def update(self):
+        """Products and projections of the columns added since the last update."""
+        j0, j1 = self.done, self.q
+        if j0 == j1:
+            return
+        W, P = self.W, self.P
+        W[1, :, j0:j1], W[2, :, j0:j1], W[3, :, j0:j1] = self.fam.apply_block(W[0, :, j0:j1])
+        # rows 0..j1 of the new columns: V^T (A V_new) for A = M, C, K, one sum
+        new = _allsum(self.fam, np.matmul(W[0, :, :j1].T[None], W[1:, :, j0:j1]))
+        P[:, :j1, j0:j1] = new
+        P[:, j0:j1, :j0] = np.transpose(new[:, :j0, :], (0, 2, 1))  # A symmetric
+        self.done = j1
+
+
 class ModeTracer:
     """Continuation of single modes of one family (see the module docstring).
 
@@ -477,46 +535,33 @@ class ModeTracer:
         the accepted pair of least backward error seen (None if none).
         """
         fam, cfg = self.fam, self.cfg
-        V, MV, CV, KV = [], [], [], []
-
-        def add(v):
-            v = np.asarray(v, complex)
-            if axis:
-                v = v.real.astype(complex)
-            n0 = np.sqrt(fam.sums(np.vdot(v, v).real)[0].real)
-            if V:
-                B = np.column_stack(V)
-                for _ in range(2):  # classical Gram-Schmidt, twice
-                    v = v - B @ _allsum(fam, B.conj().T @ v)
-            nv = np.sqrt(fam.sums(np.vdot(v, v).real)[0].real)
-            if not nv > 1e-8 * n0:
-                return False
-            v = v / nv
-            for lst, a in zip((V, MV, CV, KV), (v, *fam.apply(v)), strict=True):
-                lst.append(a)
-            return True
-
+        basis = _Basis(fam, 1 + len(space) + cfg.subspace_max, axis)
         for v in (x_p, *space):
-            add(v)
+            basis.add(v)
         best, prev = None, None
         for it in range(cfg.subspace_max + 1):
-            Vm, Mm, Cm, Km = (np.column_stack(a) for a in (V, MV, CV, KV))
-            Mp, Cp, Kp = (_allsum(fam, Vm.T @ A) for A in (Mm, Cm, Km))
-            q = Mp.shape[0]
-            eye, zero = np.eye(q), np.zeros((q, q))
-            try:
-                z, Y = sla.eig(np.block([[zero, eye], [Kp, (-1j * xi) * Cp]]),
-                               np.block([[eye, zero], [zero, Mp]]), check_finite=False)
-            except (sla.LinAlgError, ValueError):
+            basis.update()
+            q = basis.q
+            Mp, Cp, Kp = basis.P[:, :q, :q]
+            # z^2 Mp + i z xi Cp - Kp: the 2q x 2q companion pencil, QZ (LAPACK ggev)
+            A = np.zeros((2 * q, 2 * q), complex)
+            B = np.zeros((2 * q, 2 * q), complex)
+            A[:q, q:] = B[:q, :q] = np.eye(q)
+            A[q:, :q], A[q:, q:], B[q:, q:] = Kp, (-1j * xi) * Cp, Mp
+            alpha, beta, _, Y, _, info = _ggev(A, B, compute_vl=0, compute_vr=1,
+                                               overwrite_a=1, overwrite_b=1)
+            if info != 0:
                 break
-            ok = np.isfinite(z)
+            ok = beta != 0
+            z = np.full(2 * q, np.inf, complex)
+            z[ok] = alpha[ok] / beta[ok]
+            ok &= np.isfinite(z)
             if axis:  # the real projection's eigenvalues on the imaginary axis
                 ok &= np.abs(z.real) <= 1e-8 * np.abs(z)
             if not ok.any():
                 break
             j = int(np.flatnonzero(ok)[np.argmin(np.abs(z[ok] - omega_p))])
-            y = Y[:q, j]
-            u, Mu, Cu, Ku = Vm @ y, Mm @ y, Cm @ y, Km @ y
+            u, Mu, Cu, Ku = basis.W[:, :, :q] @ Y[:q, j]
             d = fam.sums(np.dot(cvec, u))[0]
             if d == 0 or not np.isfinite(d):
                 break
@@ -537,7 +582,7 @@ class ModeTracer:
             if it == cfg.subspace_max or (prev is not None and cur.eta > cfg.subspace_rate * prev):
                 break
             prev = cur.eta
-            if not add(fam.solve(cur.residual)):
+            if not basis.add(fam.solve(cur.residual)):
                 break
         return None, best
 
@@ -663,22 +708,30 @@ class ModeTracer:
         fam = self.fam
         if fam.shift is None or pt.indicator < self.cfg.ep_ratio:
             return None  # near an exceptional point the neighbour is the partner branch
-        sigma = fam.shift
+        sigma, xi, w = fam.shift, pt.xi, pt.omega
         u = self._start_vector() if seed is None else self._start_vector() + seed.x
         k = self.cfg.krylov
-        V = np.empty((len(u), k), complex)
+        W = np.empty((4, len(u), k), complex)  # the Krylov vectors V and M V, C V, K V
+        V = W[0]
+        # x^T P'(w) v = (P'(w) x) . v (P' symmetric): the projector's coefficient is one
+        # dot product with q = P'(w) x / x^T P'(w) x; P'(sigma) x is common to every step
+        qx = ((2 * w) * pt.Mx + (1j * xi) * pt.Cx) / pt.pprime
+        px = (2 * sigma) * pt.Mx + (1j * xi) * pt.Cx
         try:
             for j in range(k):
-                Mu, Cu = fam.apply_mc(u)
-                xmu, xcu = fam.sums(np.dot(pt.x, Mu), np.dot(pt.x, Cu))
-                a = (2 * pt.omega * xmu + 1j * pt.xi * xcu) / pt.pprime
-                v = fam.solve((2 * sigma) * (Mu - a * pt.Mx) + (1j * pt.xi) * (Cu - a * pt.Cx))
-                # x^T P' v from (M x).v and (C x).v: M and C are symmetric
-                mv, cv = fam.sums(np.dot(pt.Mx, v), np.dot(pt.Cx, v))
-                v = v - ((2 * pt.omega * mv + 1j * pt.xi * cv) / pt.pprime) * pt.x
+                a = fam.sums(np.dot(qx, u))[0]
+                if j:  # u = V[:, j - 1]: its products are kept for the projection below
+                    W[1, :, j - 1], W[2, :, j - 1], W[3, :, j - 1] = fam.apply(u)
+                    Mu, Cu = W[1, :, j - 1], W[2, :, j - 1]
+                else:
+                    Mu, Cu = fam.apply_mc(u)
+                # P(sigma)^-1 P'(sigma) (u - a x), then its component along x removed
+                v = fam.solve((2 * sigma) * Mu + (1j * xi) * Cu - a * px)
+                v = v - fam.sums(np.dot(qx, v))[0] * pt.x
                 if j:
+                    B = V[:, :j]
                     for _ in range(2):  # classical Gram-Schmidt, twice
-                        v = v - V[:, :j] @ _allsum(fam, V[:, :j].conj().T @ v)
+                        v = v - B @ _allsum(fam, B.T @ v.conj()).conj()
                 nv = np.sqrt(_allsum(fam, np.vdot(v, v).real))
                 if not nv > 0:
                     k = j
@@ -686,29 +739,30 @@ class ModeTracer:
                 u = V[:, j] = v / nv
             if k == 0:
                 return None
-            V = V[:, :k]
-            MV, CV, KV = (np.column_stack(a) for a in
-                          zip(*(fam.apply(V[:, i]) for i in range(k)), strict=True))
-            Mp, Cp, Kp = (_allsum(fam, V.T @ A) for A in (MV, CV, KV))
+            if k == self.cfg.krylov:
+                W[1, :, k - 1], W[2, :, k - 1], W[3, :, k - 1] = fam.apply(V[:, k - 1])
+            W = W[:, :, :k]
+            V = W[0]
+            Mp, Cp, Kp = _allsum(fam, np.matmul(V.T[None], W[1:]))
             # z^2 Mp + i z xi Cp - Kp = 0 as a 2k companion matrix
-            Mi = sla.inv(Mp, check_finite=False)
+            MiK, MiC = np.linalg.solve(Mp[None], np.stack([Kp, Cp]))
             L = np.zeros((2 * k, 2 * k), complex)
             L[:k, k:] = np.eye(k)
-            L[k:, :k], L[k:, k:] = Mi @ Kp, (-1j * pt.xi) * (Mi @ Cp)
+            L[k:, :k], L[k:, k:] = MiK, (-1j * xi) * MiC
             z, Y = np.linalg.eig(L)
         except (SolveFailure, np.linalg.LinAlgError, sla.LinAlgError, ValueError):
             return None
-        ok = np.isfinite(z) & (np.abs(z - pt.omega) > 1e-8 * abs(pt.omega))
+        ok = np.isfinite(z) & (np.abs(z - w) > 1e-8 * abs(w))
         if not np.any(ok):
             return None
-        j = int(np.flatnonzero(ok)[np.argmin(np.abs(z[ok] - pt.omega))])
+        j = int(np.flatnonzero(ok)[np.argmin(np.abs(z[ok] - w))])
         y = Y[:k, j]
         x = V @ y
         nx2 = float(np.real(_allsum(fam, np.vdot(x, x))))
         if not nx2 > 0:
             return None
         # x^T M x = y^T Mp y and x^T C x = y^T Cp y: the Ritz pair's tangent needs no product
-        return _Point(xi=pt.xi, omega=complex(z[j]), x=x / np.sqrt(nx2), Mx=None, Cx=None,
+        return _Point(xi=xi, omega=complex(z[j]), x=x / np.sqrt(nx2), Mx=None, Cx=None,
                       residual=None, m=complex(y @ Mp @ y) / nx2, c=complex(y @ Cp @ y) / nx2,
                       hm=np.nan, hc=np.nan, eta=np.nan)
 
