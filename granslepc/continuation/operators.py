@@ -159,8 +159,10 @@ class _Family:
 
     def apply_block(self, X):
         """``(M X, C X, K X)`` for a block of vectors X (n_local, q), each (n_local, q)."""
-        cols = [self.apply(np.ascontiguousarray(X[:, j])) for j in range(X.shape[1])]
-        return tuple(np.column_stack([c[i] for c in cols]) for i in range(3))
+        out = np.empty((3, *X.shape), complex)
+        for j in range(X.shape[1]):
+            out[:, :, j] = self.apply(np.ascontiguousarray(X[:, j]))
+        return out[0], out[1], out[2]
 
     def sums(self, *values) -> np.ndarray:
         """Sum over ranks of several local partial sums at once (one allreduce)."""
@@ -228,17 +230,17 @@ class SparseFamily(_Family):
 
     # -------------------------------------------------------------- products
     def apply(self, x):
-        """``(M x, C x, K x)``, local rows."""
+        """``[M x; C x; K x]`` as one (3, n_local) array, local rows."""
         if self._serial:
             x = np.ascontiguousarray(x, dtype=complex)
-            out = [np.empty(self.n, complex) for _ in range(3)]
-            _three_products(self._ip64, self._ii64, *self._values, x, *out)
+            out = np.empty((3, self.n), complex)
+            _three_products(self._ip64, self._ii64, *self._values, x, out[0], out[1], out[2])
             return out
         self._xv.setArray(x)
-        out = []
-        for A, y in zip((self.M, self.C, self.K), self._outs, strict=True):
+        out = np.empty((3, len(x)), complex)
+        for i, (A, y) in enumerate(zip((self.M, self.C, self.K), self._outs, strict=True)):
             A.mult(self._xv, y)
-            out.append(y.getArray().copy())
+            out[i] = y.getArray()
         return out
 
     def apply_block(self, X):
@@ -420,10 +422,8 @@ class DenseFamily(_Family):
         return Y.view(complex).reshape((rows,) + X.shape[1:])
 
     def apply(self, x):
-        """``(M x, C x, K x)``."""
-        n = self.n
-        y = self._products(3 * n, x)
-        return [y[:n], y[n:2 * n], y[2 * n:]]
+        """``[M x; C x; K x]`` as one (3, n) array."""
+        return self._products(3 * self.n, x).reshape(3, self.n)
 
     def apply_mc(self, x):
         """``(M x, C x)``."""

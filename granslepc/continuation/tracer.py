@@ -72,7 +72,9 @@ Exceptional points
 
 from __future__ import annotations
 
+import cmath
 import logging
+import math
 import warnings
 from dataclasses import dataclass
 
@@ -411,29 +413,29 @@ class ModeTracer:
 
         w is the Rayleigh root nearest ``guess`` (``guess`` itself if ``fixed``).
         """
-        Mx, Cx, Kx = self.fam.apply(x)
-        return self._pair(xi, x, Mx, Cx, Kx, guess, axis, fixed)
+        return self._pair(xi, x, self.fam.apply(x), guess, axis, fixed)
 
-    def _pair(self, xi, x, Mx, Cx, Kx, guess, axis=False, fixed=False) -> _Point:
-        """:meth:`_evaluate` with the products ``M x, C x, K x`` given."""
+    def _pair(self, xi, x, A, guess, axis=False, fixed=False) -> _Point:
+        """:meth:`_evaluate` with the products ``A = [M x; C x; K x]`` (3, n_local) given."""
         fam = self.fam
-        m, c, k, xx, hm, hc = fam.sums(np.dot(x, Mx), np.dot(x, Cx), np.dot(x, Kx),
-                                       np.vdot(x, x).real, np.vdot(x, Mx).real,
-                                       np.vdot(x, Cx).real)
-        nx = np.sqrt(xx.real)
-        if not np.isfinite(nx) or nx == 0:
+        x = np.asarray(x, complex)
+        # x^T M x, x^T C x, x^T K x, x^H M x, x^H C x, x^H x: one sum over ranks
+        s = _allsum(fam, np.concatenate((A @ x, A[:2] @ x.conj(), [np.vdot(x, x)])))
+        xx = s[5].real
+        nx = math.sqrt(xx) if xx > 0 else 0.0
+        if not (nx > 0 and math.isfinite(nx)):
             raise SolveFailure("the vector vanished")
-        x, Mx, Cx, Kx = x / nx, Mx / nx, Cx / nx, Kx / nx
-        m, c, k = m / xx.real, c / xx.real, k / xx.real
-        hm, hc = hm.real / xx.real, hc.real / xx.real
+        x, A = x / nx, A / nx
+        m, c, k = complex(s[0]) / xx, complex(s[1]) / xx, complex(s[2]) / xx
+        hm, hc = s[3].real / xx, s[4].real / xx
         w = complex(guess) if fixed else _rayleigh(m, c, k, xi, guess)
         if axis:
             w = 1j * w.imag
-        r = (w * w) * Mx + (1j * w * xi) * Cx - Kx
-        rn = np.sqrt(fam.sums(np.vdot(r, r).real)[0].real)
+        r = np.array([w * w, 1j * w * xi, -1.0]) @ A
+        rn = math.sqrt(_allsum(fam, np.vdot(r, r).real))
         eta = float(rn / fam.weight(w, xi))
-        return _Point(xi=float(xi), omega=complex(w), x=x, Mx=Mx, Cx=Cx, residual=r, m=m, c=c,
-                      hm=float(hm), hc=float(hc), eta=eta)
+        return _Point(xi=float(xi), omega=complex(w), x=x, Mx=A[0], Cx=A[1], residual=r, m=m,
+                      c=c, hm=float(hm), hc=float(hc), eta=eta)
 
     def _mac(self, a: _Point, b: _Point) -> float:
         """Complex-symmetric MAC of two pairs (1 for a pair with itself, 0 for distinct)."""
@@ -561,14 +563,14 @@ class ModeTracer:
             if not ok.any():
                 break
             j = int(np.flatnonzero(ok)[np.argmin(np.abs(z[ok] - omega_p))])
-            u, Mu, Cu, Ku = basis.W[:, :, :q] @ Y[:q, j]
-            d = fam.sums(np.dot(cvec, u))[0]
+            U = basis.W[:, :, :q] @ Y[:q, j]  # the Ritz vector u and M u, C u, K u
+            d = fam.sums(np.dot(cvec, U[0]))[0]
             if d == 0 or not np.isfinite(d):
                 break
-            u, Mu, Cu, Ku = u / d, Mu / d, Cu / d, Ku / d
+            U = U / d
             if axis:
-                u, Mu, Cu, Ku = (a.real.astype(complex) for a in (u, Mu, Cu, Ku))
-            cur = self._pair(xi, u, Mu, Cu, Ku, z[j], axis)
+                U = U.real.astype(complex)
+            cur = self._pair(xi, U[0], U[1:], z[j], axis)
             if not np.isfinite(cur.eta):
                 break
             # the identity of the pair: as for Newton, whose basin it is, the step
@@ -721,7 +723,7 @@ class ModeTracer:
             for j in range(k):
                 a = fam.sums(np.dot(qx, u))[0]
                 if j:  # u = V[:, j - 1]: its products are kept for the projection below
-                    W[1, :, j - 1], W[2, :, j - 1], W[3, :, j - 1] = fam.apply(u)
+                    W[1:, :, j - 1] = fam.apply(u)
                     Mu, Cu = W[1, :, j - 1], W[2, :, j - 1]
                 else:
                     Mu, Cu = fam.apply_mc(u)
@@ -740,7 +742,7 @@ class ModeTracer:
             if k == 0:
                 return None
             if k == self.cfg.krylov:
-                W[1, :, k - 1], W[2, :, k - 1], W[3, :, k - 1] = fam.apply(V[:, k - 1])
+                W[1:, :, k - 1] = fam.apply(V[:, k - 1])
             W = W[:, :, :k]
             V = W[0]
             Mp, Cp, Kp = _allsum(fam, np.matmul(V.T[None], W[1:]))
@@ -1147,13 +1149,14 @@ def _rayleigh(m, c, k, xi, guess) -> complex:
     from the product of the roots, ``-k / m``: the slow overdamped root is tiny
     beside ``xi c / m`` and the textbook formula would lose its digits.
     """
+    m, c, k, guess = complex(m), complex(c), complex(k), complex(guess)
     scale = abs(m) * abs(guess) ** 2 + abs(xi * c) * abs(guess) + abs(k)
     if scale == 0 or abs(m) * abs(guess) ** 2 <= 1e-8 * scale:
-        return complex(guess)
+        return guess
     b = 1j * xi * c
-    disc = np.sqrt(b * b + 4 * m * k)
+    disc = cmath.sqrt(b * b + 4 * m * k)
     q = -0.5 * (b + disc if abs(b + disc) >= abs(b - disc) else b - disc)
     if q == 0:
-        return complex(guess)
-    roots = (q / m, -k / q)
-    return complex(min(roots, key=lambda z: abs(z - guess)))
+        return guess
+    r1, r2 = q / m, -k / q
+    return r1 if abs(r1 - guess) <= abs(r2 - guess) else r2
