@@ -253,14 +253,14 @@ class SparseFamily(_Family):
         return out[0], out[1], out[2]
 
     def apply_mc(self, x):
-        """``(M x, C x)``, local rows."""
+        """``[M x; C x]`` as one (2, n_local) array, local rows."""
         if self._serial:
             return self.apply(x)[:2]
         self._xv.setArray(x)
-        out = []
-        for A, y in zip((self.M, self.C), self._outs, strict=False):
+        out = np.empty((2, len(x)), complex)
+        for i, (A, y) in enumerate(zip((self.M, self.C), self._outs, strict=False)):
             A.mult(self._xv, y)
-            out.append(y.getArray().copy())
+            out[i] = y.getArray()
         return out
 
     def gather(self, x) -> np.ndarray:
@@ -426,10 +426,8 @@ class DenseFamily(_Family):
         return self._products(3 * self.n, x).reshape(3, self.n)
 
     def apply_mc(self, x):
-        """``(M x, C x)``."""
-        n = self.n
-        y = self._products(2 * n, x)
-        return [y[:n], y[n:]]
+        """``[M x; C x]`` as one (2, n) array."""
+        return self._products(2 * self.n, x).reshape(2, self.n)
 
     def apply_block(self, X):
         """``(M X, C X, K X)`` for a block X (n, q)."""

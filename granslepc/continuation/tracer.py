@@ -718,23 +718,24 @@ class ModeTracer:
         # x^T P'(w) v = (P'(w) x) . v (P' symmetric): the projector's coefficient is one
         # dot product with q = P'(w) x / x^T P'(w) x; P'(sigma) x is common to every step
         qx = ((2 * w) * pt.Mx + (1j * xi) * pt.Cx) / pt.pprime
-        px = (2 * sigma) * pt.Mx + (1j * xi) * pt.Cx
+        coef = np.array([2 * sigma, 1j * xi])  # P'(sigma) = coef . [M; C]
+        px = coef @ np.array([pt.Mx, pt.Cx])
         try:
             for j in range(k):
                 a = fam.sums(np.dot(qx, u))[0]
                 if j:  # u = V[:, j - 1]: its products are kept for the projection below
-                    W[1:, :, j - 1] = fam.apply(u)
-                    Mu, Cu = W[1, :, j - 1], W[2, :, j - 1]
+                    A = fam.apply(u)
+                    W[1:, :, j - 1] = A
                 else:
-                    Mu, Cu = fam.apply_mc(u)
+                    A = fam.apply_mc(u)
                 # P(sigma)^-1 P'(sigma) (u - a x), then its component along x removed
-                v = fam.solve((2 * sigma) * Mu + (1j * xi) * Cu - a * px)
+                v = fam.solve(coef @ A[:2] - a * px)
                 v = v - fam.sums(np.dot(qx, v))[0] * pt.x
                 if j:
                     B = V[:, :j]
                     for _ in range(2):  # classical Gram-Schmidt, twice
                         v = v - B @ _allsum(fam, B.T @ v.conj()).conj()
-                nv = np.sqrt(_allsum(fam, np.vdot(v, v).real))
+                nv = math.sqrt(_allsum(fam, np.vdot(v, v).real))
                 if not nv > 0:
                     k = j
                     break
@@ -781,7 +782,7 @@ class ModeTracer:
                                        self.cfg.gap_floor * abs(old.omega)))
         f = 4.0 if err == 0 else (want / err) ** (1.0 / (order + 1))
         base = old.h if np.isfinite(old.h) else h
-        new.h = float(np.clip(h * f, 0.3 * h, 2 * max(h, base)))
+        new.h = float(min(max(h * f, 0.3 * h), 2 * max(h, base)))
 
     def _march(self, pt: _Point, prev, g, axis=False, threshold=None, xi_e=None):
         """Steps from pt to xi = g; returns (point at g, previous point).
