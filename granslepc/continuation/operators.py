@@ -410,6 +410,8 @@ class DenseFamily(_Family):
         # [M; C; K] stacked: the three products of a complex vector are one real
         # matrix product with its (real, imaginary) columns, without a complex copy
         self._stack = np.ascontiguousarray(np.vstack([M, C, K]))
+        # the entries of M, C, K side by side (n^2, 3): P(omega, xi) is one real product
+        self._entries = np.ascontiguousarray(self._stack.reshape(3, self.n * self.n).T)
         self.rows = (0, self.n)
         self.is_last = True
         self._petsc = None
@@ -445,7 +447,10 @@ class DenseFamily(_Family):
 
     def factor(self, omega, xi):
         """LU (LAPACK getrf) of ``P(omega, xi)``."""
-        P = (omega * omega) * self.Md + (1j * omega * xi) * self.Cd - self.Kd
+        a, b = omega * omega, 1j * omega * xi
+        coef = np.array([[a.real, a.imag], [b.real, b.imag], [-1.0, 0.0]])
+        # (real, imaginary) parts of a M + b C - K, entry by entry, viewed as complex
+        P = (self._entries @ coef).view(complex).reshape(self.n, self.n)
         lu, piv, info = _getrf(P, overwrite_a=True)
         # info > 0: an exactly zero pivot; info < 0 cannot happen (valid arguments)
         if info != 0 or not np.all(np.isfinite(lu)):

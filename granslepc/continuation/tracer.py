@@ -89,8 +89,9 @@ __all__ = ["TraceSettings", "ModeTracer"]
 log = logging.getLogger(__name__)
 
 _EPS = np.finfo(float).eps
-#: LAPACK QZ of a complex pencil (the projected problems), without scipy's checks
-_ggev = sla.get_lapack_funcs("ggev", dtype=complex)
+#: LAPACK for the small projected problems (QZ, eigenvalues, a linear solve), without
+#: the checks of scipy's and numpy's wrappers around them
+_ggev, _geev, _gesv = sla.get_lapack_funcs(("ggev", "geev", "gesv"), dtype=complex)
 
 
 @dataclass(frozen=True)
@@ -747,12 +748,16 @@ class ModeTracer:
             W = W[:, :, :k]
             V = W[0]
             Mp, Cp, Kp = _allsum(fam, np.matmul(V.T[None], W[1:]))
-            # z^2 Mp + i z xi Cp - Kp = 0 as a 2k companion matrix
-            MiK, MiC = np.linalg.solve(Mp[None], np.stack([Kp, Cp]))
+            # z^2 Mp + i z xi Cp - Kp = 0 as a 2k companion matrix (LAPACK gesv, geev)
+            _, _, MiKC, info = _gesv(Mp, np.hstack([Kp, Cp]))
+            if info != 0:
+                return None  # Mp singular
             L = np.zeros((2 * k, 2 * k), complex)
             L[:k, k:] = np.eye(k)
-            L[k:, :k], L[k:, k:] = MiK, (-1j * xi) * MiC
-            z, Y = np.linalg.eig(L)
+            L[k:, :k], L[k:, k:] = MiKC[:, :k], (-1j * xi) * MiKC[:, k:]
+            z, _, Y, info = _geev(L, compute_vl=0)
+            if info != 0:
+                return None
         except (SolveFailure, np.linalg.LinAlgError, sla.LinAlgError, ValueError):
             return None
         ok = np.isfinite(z) & (np.abs(z - w) > 1e-8 * abs(w))
