@@ -1,0 +1,90 @@
+"""The continuation's linear algebra (SparseFamily, DenseFamily) against plain scipy.
+
+Both families must give the products M X, C X, K X (one vector or a block, the same
+numbers either way), and solves with their factorization of P(omega, xi) = omega^2 M
++ i omega xi C - K, that a dense scipy computation gives: products to the rounding
+bound of a dot product, solves to the backward error of an LU with partial pivoting.
+"""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from granslepc.continuation.operators import DenseFamily, SparseFamily
+from granslepc.problem import QuadraticEigenproblem
+
+EPS = np.finfo(float).eps
+
+
+def _matrices(n=30, seed=3):
+    """Real symmetric M (diagonal), C, K of different sparsity patterns."""
+    rng = np.random.default_rng(seed)
+    A = sp.random(n, n, 0.15, random_state=seed)
+    K = (A @ A.T + sp.eye(n)).tocsr()
+    Bm = sp.random(n, n, 0.05, random_state=seed + 1)
+    C = (Bm + Bm.T + 0.1 * sp.eye(n)).tocsr()
+    M = sp.diags(rng.uniform(1, 2, n)).tocsr()
+    return M, C, K
+
+
+def _families(M, C, K):
+    problem = QuadraticEigenproblem.from_matrices(M, C, K)
+    norms = problem.norms
+    sparse = SparseFamily(problem.M, problem.B, problem.K, comm=problem.comm, norms=norms,
+                          frequency_unit=1.0)
+    dense = DenseFamily(M.toarray(), C.toarray(), K.toarray(), norms=norms,
+                        frequency_unit=1.0)
+    return sparse, dense
+
+
+@pytest.mark.parametrize("which", ["sparse", "dense"])
+def test_products_and_solves_match_scipy(which):
+    M, C, K = _matrices()
+    n = M.shape[0]
+    fam = dict(zip(("sparse", "dense"), _families(M, C, K), strict=True))[which]
+    rng = np.random.default_rng(7)
+    X = rng.standard_normal((n, 5)) + 1j * rng.standard_normal((n, 5))
+    block = fam.apply_block(X)
+    for A, Y in zip((M, C, K), block, strict=True):
+        exact = A @ X
+        # a dot product of m terms is exact to m eps times the sum of |terms| (complex: 2x)
+        m = np.diff(A.tocsr().indptr).max()
+        bound = 2 * m * EPS * (abs(A) @ np.abs(X))
+        assert np.all(np.abs(Y - exact) <= bound + 1e-300)
+    for j in range(X.shape[1]):  # one vector at a time: the block's columns
+        x = X[:, j]
+        single = fam.apply(x)
+        mc = fam.apply_mc(x)
+        assert np.shape(single) == (3, n) and np.shape(mc) == (2, n)
+        for i, A in enumerate((M, C, K)):
+            bound = 2 * np.diff(A.tocsr().indptr).max() * EPS * (abs(A) @ np.abs(x))
+            assert np.all(np.abs(single[i] - A @ x) <= bound + 1e-300)
+            if i < 2:
+                np.testing.assert_array_equal(mc[i], single[i])
+    # P(omega, xi) factored, then solved: the backward error of an LU with partial
+    # pivoting, |P y - b| <= c n eps |P| |y| (c = 8 covers the complex arithmetic)
+    omega, xi = 1.7 - 0.3j, 0.4
+    P = (omega * omega * M + 1j * omega * xi * C - K).toarray()
+    fam.factor(omega, xi)
+    assert fam.shift == omega and fam.factorizations == 1
+    for j in range(2):
+        b = X[:, j]
+        y = fam.solve(b)
+        assert np.all(np.abs(P @ y - b) <= 8 * n * EPS * (np.abs(P) @ np.abs(y)))
+    assert fam.solves == 2
+    fam.destroy()
+
+
+def test_dense_exactly_singular_is_a_solve_failure():
+    """A zero pivot (P exactly singular) is reported, not solved with."""
+    from granslepc.continuation.operators import SolveFailure
+
+    n = 4
+    M, C = np.eye(n), np.zeros((n, n))
+    K = np.diag([1.0, 4.0, 9.0, 16.0])
+    fam = DenseFamily(M, C, K, norms=(1.0, 0.0, 16.0), frequency_unit=1.0)
+    with pytest.raises(SolveFailure):
+        fam.factor(2.0, 0.0)  # omega^2 = 4 is an eigenvalue of (K, M): P = 4 I - K
+    fam.factor(2.5, 0.0)
+    y = fam.solve(np.ones(n, complex))
+    np.testing.assert_allclose((6.25 * M - K) @ y, np.ones(n), rtol=0, atol=8 * n * EPS * 16)
