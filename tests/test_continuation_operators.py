@@ -56,6 +56,9 @@ def test_products_and_solves_match_scipy(which):
         single = fam.apply(x)
         mc = fam.apply_mc(x)
         assert np.shape(single) == (3, n) and np.shape(mc) == (2, n)
+        one = fam.apply_block(X[:, j:j + 1])  # a block of one column
+        for i in range(3):
+            np.testing.assert_allclose(one[i][:, 0], single[i], rtol=4 * EPS, atol=1e-300)
         for i, A in enumerate((M, C, K)):
             bound = 2 * np.diff(A.tocsr().indptr).max() * EPS * (abs(A) @ np.abs(x))
             assert np.all(np.abs(single[i] - A @ x) <= bound + 1e-300)

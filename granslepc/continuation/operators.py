@@ -247,6 +247,9 @@ class SparseFamily(_Family):
         """``(M X, C X, K X)`` for a block X (n_local, q): one compiled pass on one process."""
         if not self._serial:
             return super().apply_block(X)
+        if X.shape[1] == 1:  # one vector: the vector kernel is faster
+            out = self.apply(X[:, 0])[:, :, None]
+            return out[0], out[1], out[2]
         X = np.ascontiguousarray(X, dtype=complex)
         out = np.empty((3, *X.shape), complex)
         _three_block_products(self._ip64, self._ii64, *self._values, X, out)
