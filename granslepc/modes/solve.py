@@ -154,6 +154,7 @@ def solve_modes(problem, *, nev=None, target=None, window=None, starts=None, met
     provenance = {"asked": _plain_args(asked, problem),
                   "chosen": {"strategy": strategy.name, "rule": reason}}
     done = dict(tol=tol, vectors=vectors, on_inaccurate=on_inaccurate)
+    window_done = dict(done, errors=errors)
     # eigenvalues alone where the strategy can skip the vectors (dense, proportional)
     values = {"vectors": False} \
         if not vectors and not errors and getattr(strategy, "skips_vectors", False) else {}
@@ -168,10 +169,10 @@ def solve_modes(problem, *, nev=None, target=None, window=None, starts=None, met
                 fallback = lambda: solve_window(  # noqa: E731
                     DenseSolver(problem), problem, request, window_nev=window_nev,
                     window_count=window_count, provenance={**provenance, "chosen": chosen},
-                    **done)
+                    **window_done)
             return solve_window(solver, problem, request, window_nev=window_nev,
                                 window_count=window_count, fallback=fallback,
-                                provenance=provenance, **done)
+                                provenance=provenance, **window_done)
         pairs = _near(solver, problem, request, tol, values) \
             if isinstance(request, NearTarget) else solver.pairs(request, tol=tol, **values)
         ms = finalize(problem, pairs, request, provenance=provenance, **done)

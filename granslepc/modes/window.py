@@ -178,20 +178,22 @@ def march(solver, problem, window: Window, tol, nev_shift, rounds=3):
 
 
 def solve_window(solver, problem, window: Window, *, tol, vectors, on_inaccurate, window_nev,
-                 window_count, fallback=None, provenance=None):
+                 window_count, fallback=None, provenance=None, errors=True):
     """Every mode in ``window`` (problem units) with ``solver``, checked by the count.
 
     ``fallback``: a callable giving the ModeSet by another route (the dense
     path) when the count of a marching solve cannot be resolved, or None (then
-    that raises AccuracyError). Collective.
+    that raises AccuracyError). ``errors=False`` (with ``vectors=False``):
+    eigenvalues alone where the solver can skip the vectors; otherwise the
+    backward errors are computed from the vectors, kept or not. Collective.
     """
     check = _Check(problem, window, window_count)
     fu = problem.frequency_unit
     where = f"window [{window.a * fu:.6g}, {window.b * fu:.6g}] rad/s"
     done = dict(tol=tol, vectors=vectors, on_inaccurate=on_inaccurate, provenance=provenance)
     if Window in type(solver).requests:
-        values = {"vectors": False} if not vectors and getattr(solver, "skips_vectors", False) \
-            else {}
+        values = {"vectors": False} \
+            if not vectors and not errors and getattr(solver, "skips_vectors", False) else {}
         pairs = solver.pairs(window, tol=tol, **values)
         ms = check(finalize(problem, pairs, window, **done), pairs.omega)
         if ms.count is not None and not ms.count.agrees():

@@ -160,3 +160,22 @@ def test_window_beside_many_overdamped_modes(shipped):
     assert auto.method == "dense"  # the PEP's count ran out of points: dense fallback
     np.testing.assert_allclose(auto.omega, dense.omega, rtol=1e-10)
     assert auto.count["count"] == 2
+
+
+@pytest.mark.parametrize("method", ["dense", "pep"])
+def test_window_without_vectors_keeps_the_backward_errors(shipped, method):
+    # vectors=False only drops the vectors from the result: every pair of a window is still
+    # checked on its backward error (a NaN error would pass the eta > target check
+    # silently). Only errors=False asks for eigenvalues alone.
+    p = shipped.problem(14, "stick", "contact", 2e-7)  # xi in s
+    fu = p.frequency_unit
+    full = solve_modes(p, window=(0.3 * fu, 0.9 * fu), method=method)
+    bare = solve_modes(p, window=(0.3 * fu, 0.9 * fu), method=method, vectors=False)
+    assert bare.vectors is None and len(bare) == len(full) > 0
+    assert np.all(np.isfinite(bare.backward_error))
+    assert bare.backward_error.max() <= accepted_error(1e-10)
+    assert np.all(np.isfinite(bare.condition))
+    alone = solve_modes(p, window=(0.3 * fu, 0.9 * fu), method="dense", vectors=False,
+                        errors=False)
+    assert len(alone) == len(full) and np.all(np.isnan(alone.backward_error))
+    assert "not computed" in str(alone.provenance)
