@@ -179,7 +179,9 @@ def finalize(problem, pairs, request, *, tol, vectors=True, on_inaccurate="raise
     else:
         omega, X, eta, kappa = refine_pairs(problem, omega, X[:, idx], target=target_eta,
                                             rtol=tol)
-    bad = eta > target_eta
+    # a NaN backward error (a pair whose residual could not be formed) is a miss, not a pass;
+    # eigenvalues alone (X None) have none to check
+    bad = np.zeros(len(omega), bool) if X is None else ~(eta <= target_eta)
     if np.any(bad) and on_inaccurate == "raise":
         worst = int(np.argmax(eta))
         raise AccuracyError(

@@ -71,3 +71,24 @@ def test_inaccurate_pairs_raise_or_are_flagged(shipped, monkeypatch):
         solve_modes(p, method="dense")
     ms = solve_modes(p, method="dense", on_inaccurate="flag")
     assert ms.flagged.all() and len(ms) == p.n
+
+
+def test_a_nan_backward_error_is_a_miss_not_a_pass(shipped, monkeypatch):
+    # A pair whose residual could not be formed (NaN eta) must not pass the eta <= target
+    # check by the rules of NaN comparison.
+    import granslepc.modes.finalize as finalize
+
+    refine = finalize.refine_pairs
+
+    def one_nan(*args, **kwargs):
+        omega, X, eta, kappa = refine(*args, **kwargs)
+        eta = eta.copy()
+        eta[3] = np.nan
+        return omega, X, eta, kappa
+
+    monkeypatch.setattr(finalize, "refine_pairs", one_nan)
+    p = shipped.problem(14, "slip", "contact", 2e-7)
+    with pytest.raises(AccuracyError, match="1 eigenpair"):
+        solve_modes(p, method="dense")
+    flagged = solve_modes(p, method="dense", on_inaccurate="flag")
+    assert flagged.flagged.sum() == 1 and np.isnan(flagged.backward_error[flagged.flagged][0])
