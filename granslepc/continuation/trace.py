@@ -13,7 +13,7 @@ from ..errors import AccuracyError, InputError
 from ..modes import accepted_error
 from ..problem import QuadraticEigenproblem
 from .operators import DenseFamily, SparseFamily
-from .tracer import ModeTracer, TraceSettings, _Result
+from .tracer import BranchResult, ModeTracer, TraceSettings
 from .trajectories import Trajectories
 
 __all__ = ["trace_modes", "DENSE_AUTO_MAX", "DENSE_MAX"]
@@ -180,7 +180,7 @@ def _pick_starts(problem, start, dense, start_rtol):
 
 # ----------------------------------------------------- proportional: closed form
 def _closed_form(problem, c, modes, grid, eta_target):
-    """Trajectories of ``B(xi) = xi c K`` without continuation: (_Result, work) per mode.
+    """Trajectories of ``B(xi) = xi c K`` without continuation: (BranchResult, work) per mode.
 
     Each undamped pair (omega_0, x) stays an eigenvector for every xi, and omega solves
     ``omega^2 + i xi c omega_0^2 omega - omega_0^2 = 0`` (PHYSICS.md 5): below
@@ -220,7 +220,7 @@ def _closed_form(problem, c, modes, grid, eta_target):
             e, pe = eta(slow), np.where(under, np.nan, eta(fast))
             xi_c = 2.0 / (c * w0)
             reached = grid[-1] >= xi_c
-            res = _Result(omega=slow, eta=e, partner=partner, partner_eta=pe,
+            res = BranchResult(omega=slow, eta=e, partner=partner, partner_eta=pe,
                           xi_c=xi_c if reached else np.nan,
                           omega_c=-1j * w0 if reached else complex(np.nan, np.nan))
             worst = max(float(np.max(e)), float(np.nanmax(pe)) if np.any(~under) else 0.0)
@@ -237,7 +237,7 @@ def _closed_form(problem, c, modes, grid, eta_target):
 
 # --------------------------------------------------------------------- tracing
 def _trace_all(family, settings, modes, grid):
-    """Trace modes [(omega_0, x_full)] on one family; list of (_Result, work dict)."""
+    """Trace modes [(omega_0, x_full)] on one family; list of (BranchResult, work dict)."""
     tracer = ModeTracer(family, settings)
     out = []
     try:

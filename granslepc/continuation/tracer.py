@@ -84,7 +84,7 @@ import scipy.linalg as sla
 from ..errors import ContinuationWarning, ConvergenceError, InputError
 from .operators import OPTIONS_PREFIX, SolveFailure
 
-__all__ = ["TraceSettings", "ModeTracer"]
+__all__ = ["TraceSettings", "ModeTracer", "BranchResult"]
 
 log = logging.getLogger(__name__)
 
@@ -312,7 +312,15 @@ class _Walker:
 
 
 @dataclass
-class _Result:
+class BranchResult:
+    """One traced mode on the grid (problem units): its branch and, past xi_c, its partner.
+
+    ``omega``/``eta`` (n_xi,): the traced branch and its backward errors (NaN where
+    not computed); ``partner``/``partner_eta`` (n_xi,): the other overdamped branch
+    after xi_c (NaN before); ``xi_c``/``omega_c``: the exceptional point (NaN if not
+    reached); ``steps``, ``fallbacks``, ``exceptional_points``: the work done.
+    """
+
     omega: np.ndarray
     eta: np.ndarray
     partner: np.ndarray
@@ -1060,7 +1068,7 @@ class ModeTracer:
                 w.ep = ep
 
     # ================================================================ trace
-    def trace(self, omega0, x0, grid) -> _Result:
+    def trace(self, omega0, x0, grid) -> BranchResult:
         """Trace the mode starting at the undamped pair (omega0, x0) over the xi grid.
 
         Parameters
@@ -1074,12 +1082,12 @@ class ModeTracer:
 
         Returns
         -------
-        _Result (problem units): the branch from omega0 and, past its critical
+        BranchResult (problem units): the branch from omega0 and, past its critical
         damping, the other overdamped branch.
         """
         n_xi = len(grid)
         nan = complex(np.nan, np.nan)
-        res = _Result(omega=np.full(n_xi, nan), eta=np.full(n_xi, np.nan),
+        res = BranchResult(omega=np.full(n_xi, nan), eta=np.full(n_xi, np.nan),
                       partner=np.full(n_xi, nan), partner_eta=np.full(n_xi, np.nan))
         steps0, fall0, folds0 = self.steps, self.fallbacks, self.folds
         self.fam.select("main")
