@@ -34,10 +34,6 @@ from granslepc.problem import QuadraticEigenproblem
 
 EPS = np.finfo(float).eps
 BOUND_FACTOR = 10.0
-HEAVY = "granslepc.modes: the dense path misses the backward error of the slow overdamped " \
-        "roots (a cluster near -i/xi) at xi >= 300 xi_c (AccuracyError; with " \
-        "on_inaccurate='flag' 15 roots are flagged at 300 xi_c, and at 1e3 xi_c 24 " \
-        "are flagged and the full set holds 82 of the 84)"
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -142,9 +138,7 @@ def test_si_and_reduced_units_give_the_same_modes(n14, friction, damping):
 
 
 # ----------------------------------------------------------------------------- xi sweep
-SWEEP = [1e-6, 1e-3, 0.1, 0.5, 0.9, 1.1, 2.0, 10.0, 30.0, 100.0,
-         pytest.param(300.0, marks=pytest.mark.xfail(strict=True, reason=HEAVY)),
-         pytest.param(1e3, marks=pytest.mark.xfail(strict=True, reason=HEAVY))]
+SWEEP = [1e-6, 1e-3, 0.1, 0.5, 0.9, 1.1, 2.0, 10.0, 30.0, 100.0, 300.0, 1e3]
 
 
 @pytest.mark.parametrize("factor", SWEEP)
@@ -160,6 +154,21 @@ def test_xi_from_1e_6_to_1e3_xi_c(slip14, factor):
     exact = exact_roots(w0, xi)
     assert_within_bounds(ms, exact, reference_error(w0, xi))
     assert not ms.flagged.any()
+
+
+def test_heavy_contact_damping_every_root_to_its_backward_error(n14, slip14):
+    """Guards against the slow roots of very heavy damping (tau = ||B~|| / sqrt(||K~||) of
+    order 1e5 at 1e3 xi_c) missing their backward error by many orders: with one frequency
+    scale their errors are of order eps tau^2 (28 pairs above 1e-12, the worst at 1e-8).
+    The slow roots' second, scaled solve brings every pair to a few eps. Every root is
+    returned: the half set holds one root per mirror pair and every root on the axis."""
+    _, w0 = slip14
+    model = LinearModel.from_packing(n14, friction="slip",
+                                     damping=Damping("contact", 1e3 * 2 / w0.min()))
+    ms = solve_modes(model, method="dense")
+    assert ms.backward_error.max() <= 64 * EPS
+    axis = np.abs(ms.omega.real) <= 1e-10 * np.abs(ms.omega)
+    assert 2 * (len(ms) - axis.sum()) + axis.sum() == 2 * model.n_dof  # every root
 
 
 @pytest.mark.parametrize("factor", [0.1, 0.9, 1.1, 10.0])

@@ -24,6 +24,11 @@ updates all 2n rows, for about 0.8 of its work (measured single-threaded on
 N = 400 frictionless; LAPACK through scipy's ``cython_lapack``). Heavier damping
 uses ``dgeev`` and the block choice. Without vectors (``vectors=False``):
 ``dgeev``'s eigenvalue-only path (``scipy.linalg.eigvals``), about half the work.
+
+Very heavy damping (``||B~|| > 1e3 sqrt(||K~||)``, up to n = 600 dofs): the slow
+roots are solved again by QZ on a pencil scaled at their own magnitude
+(:func:`_small_roots_again`, tropical scaling as in Hammarling, Munro and Tisseur's
+quadeig), since one frequency scale leaves them backward errors of order eps tau^2.
 """
 
 from __future__ import annotations
@@ -155,7 +160,7 @@ def _dense_rank0(M, B, K, vectors: bool):
 
     if not vectors:
         mu = sla.eigvals(companion(), check_finite=False, overwrite_a=True)
-        return 1j * gamma * mu, None
+        return _small_roots_again(1j * gamma * mu, None, Kt, Bt, gamma)
     found = _eig_rows(companion(), n) if light else None
     if found is not None:
         mu, X = found
@@ -164,12 +169,70 @@ def _dense_rank0(M, B, K, vectors: bool):
         top, bot = V[:n], V[n:]
         use_bot = np.abs(mu) > 1
         X = np.where(use_bot[None, :], bot / np.where(mu == 0, 1, mu)[None, :], top)
+    omega, X = _small_roots_again(1j * gamma * mu, X, Kt, Bt, gamma)
     if diagonal:
         X = X * s[:, None]
     else:
         X = sla.solve_triangular(L.T, X, lower=False)
     X /= np.linalg.norm(X, axis=0)[None, :]
-    return 1j * gamma * mu, X
+    return omega, X
+
+
+#: Damping ratio tau = ||B~|| / sqrt(||K~||) above which the small roots are solved again
+#: with their own scaling (:func:`_small_roots_again`). Up to tau ~ 400 (the lowest mode of
+#: N = 14 at 10 xi_c) one scaling keeps every backward error within tens of eps; at
+#: tau ~ 1e4 the slow roots' errors reach 1e7 eps.
+HEAVY_TAU = 1e3
+#: Largest problem (dofs) given that second solve: QZ of the 2n x 2n pencil costs about 10
+#: times the companion matrix's eig (minutes at n = 1200); above it the slow roots keep
+#: their single-scaling backward errors, which finalize checks (raised or flagged).
+HEAVY_MAX_N = 600
+
+
+def _small_roots_again(omega, X, Kt, Bt, gamma):
+    """Heavy damping: the roots below the frequency scale from a second, scaled pencil.
+
+    With ``b = ||B~||`` far above ``gamma = sqrt(||K~||)`` (``||M~|| = 1``) the
+    roots split into n fast ones, |lambda| ~ b, and n slow ones, |lambda| ~
+    gamma^2 / b (the tropical roots of max(x^2, b x, gamma^2); Gaubert and
+    Sharify 2009). One frequency scale cannot make both well scaled: the
+    companion matrix at ``gamma`` gives the slow roots backward errors of
+    order eps tau^2. Following Hammarling, Munro and Tisseur (2013, quadeig),
+    the slow roots are taken from the first companion pencil of the problem
+    scaled at the small tropical root ``g = gamma^2 / b`` (``lambda = g mu``,
+    coefficients times ``delta = 2 / (gamma^2 + b g + g^2)``), solved by QZ;
+    the roots at or above ``gamma`` stay those of the companion matrix. When the
+    two solves do not split the 2n roots consistently (the counts on either side
+    of ``gamma`` disagree) the single-scaling result is kept.
+
+    ``omega``, ``X``: the single-scaling roots (problem units, ``1j * lambda``) and
+    vectors of the congruence-transformed problem (or None). Rank 0.
+    """
+    n = Kt.shape[0]
+    b = float(np.abs(Bt).sum(axis=1).max())
+    if not b > HEAVY_TAU * gamma or n > HEAVY_MAX_N:
+        return omega, X
+    g = gamma**2 / b
+    delta = 2.0 / (gamma**2 + b * g + g**2)
+    eye, zero = np.eye(n), np.zeros((n, n))
+    A = np.block([[-g * delta * Bt, -delta * Kt], [eye, zero]])
+    E = np.block([[g * g * delta * eye, zero], [zero, eye]])
+    if X is None:
+        mu = sla.eigvals(A, E, check_finite=False, overwrite_a=True, overwrite_b=True)
+    else:
+        mu, V = sla.eig(A, E, check_finite=False, overwrite_a=True, overwrite_b=True)
+    lam_small = g * mu  # lambda = -i omega
+    slow = np.isfinite(lam_small) & (np.abs(lam_small) < gamma)
+    fast = np.abs(omega) >= gamma
+    if int(slow.sum()) + int(fast.sum()) != 2 * n:
+        return omega, X
+    omega_new = np.concatenate([1j * lam_small[slow], omega[fast]])
+    if X is None:
+        return omega_new, None
+    top, bot = V[:n, slow], V[n:, slow]  # [mu x; x]
+    Xs = np.where((np.abs(mu[slow]) > 1)[None, :], top, bot)
+    Xs = Xs / np.linalg.norm(Xs, axis=0)[None, :]
+    return omega_new, np.concatenate([Xs, X[:, fast]], axis=1)
 
 
 def dense_modes(problem, *, vectors=True):
