@@ -336,33 +336,45 @@ def test_rank0_fails_in_the_dense_solve(comm, watchdog, monkeypatch):
     _still_usable(comm)
 
 
-# An error injected on the last rank inside solve_modes, while rank 0 is inside a collective
-# SLEPc/MUMPS call (the PEP solve, or the refinement's factorizations). Rank 0 is blocked in C
-# and cannot be made to raise: the failing rank must end the job with its error (MPI_Abort)
-# once the grace has passed, instead of leaving rank 0 waiting for ever. Run as an mpiexec
-# subprocess, since the job is meant to end.
+# An error injected on the last rank while rank 0 is inside a collective SLEPc/MUMPS call:
+# the PEP solve, the refinement's factorizations, the continuation's factorization
+# (trace_modes with the matrices on both ranks) or the effective mass's per-frequency solve.
+# Rank 0 is blocked in C and cannot be made to raise: the failing rank must end the job with
+# its error (MPI_Abort) once the grace has passed, instead of leaving rank 0 waiting for
+# ever. Run as an mpiexec subprocess, since the job is meant to end.
 HANG_CHILD = """
 import sys
+import numpy as np
 from mpi4py import MPI
 import granslepc
-import granslepc.modes.pep as pep
+import granslepc.continuation.operators as operators
+import granslepc.effective_mass as effective_mass
 import granslepc.modes.finalize as finalize
+import granslepc.modes.pep as pep
 from granslepc.model import Damping, LinearModel
 from granslepc.modes import solve_modes
 
 comm = MPI.COMM_WORLD
 model = LinearModel.from_packing(granslepc.data.packing("N14"),
                                  damping=Damping("contact", 2e-7), comm=comm)
+where = sys.argv[1]
+patched = {"pep": (pep.PEPSolver, "solve"), "refine": (finalize, "refine_pairs"),
+           "trace_modes": (operators.SparseFamily, "factor"),
+           "effective_mass": (effective_mass._FrequencySolver, "solve")}[where]
+def call():
+    if where == "trace_modes":
+        granslepc.trace_modes(model, np.linspace(0, 1e-6, 5), start=[3.4e4], method="mumps")
+    elif where == "effective_mass":
+        granslepc.effective_mass(model, np.linspace(1e3, 1e5, 8))
+    else:
+        solve_modes(model, nev=4, target=3e4, method="pep")
 def injected(*args, **kwargs):
     raise MemoryError(f"injected on rank {comm.rank}")
 if comm.rank == comm.size - 1:
-    if sys.argv[1] == "pep":
-        pep.PEPSolver.solve = injected
-    else:
-        finalize.refine_pairs = injected
+    setattr(*patched, injected)
 print(f"solving {comm.rank}", flush=True)
 try:
-    solve_modes(model, nev=4, target=3e4, method="pep")
+    call()
 except MemoryError as exc:
     print(f"raised {comm.rank}: {exc}", flush=True)
 else:
@@ -370,48 +382,14 @@ else:
 """
 ERROR_GRACE = 2  # s: the library's grace for the others (GRANSLEPC_ERROR_GRACE) in the child
 
-# The same for the other distributed solvers: the continuation's factorization (trace_modes
-# with the matrices on both ranks) and the effective mass's per-frequency solve.
-OTHER_CHILD = """
-import sys
-import numpy as np
-from mpi4py import MPI
-import granslepc
-import granslepc.continuation.operators as operators
-import granslepc.effective_mass as effective_mass
-from granslepc.model import Damping, LinearModel
 
-comm = MPI.COMM_WORLD
-model = LinearModel.from_packing(granslepc.data.packing("N14"),
-                                 damping=Damping("contact", 2e-7), comm=comm)
-def injected(*args, **kwargs):
-    raise MemoryError(f"injected on rank {comm.rank}")
-if comm.rank == comm.size - 1:
-    if sys.argv[1] == "trace_modes":
-        operators.SparseFamily.factor = injected
-    else:
-        effective_mass._FrequencySolver.solve = injected
-print(f"solving {comm.rank}", flush=True)
-try:
-    if sys.argv[1] == "trace_modes":
-        granslepc.trace_modes(model, np.linspace(0, 1e-6, 5), start=[3.4e4], method="mumps")
-    else:
-        granslepc.effective_mass(model, np.linspace(1e3, 1e5, 8))
-except MemoryError as exc:
-    print(f"raised {comm.rank}: {exc}", flush=True)
-else:
-    print(f"no error {comm.rank}", flush=True)
-"""
-
-
-@pytest.mark.parametrize("child, where, what", [
-    (HANG_CHILD, "pep", "solve_modes"), (HANG_CHILD, "refine", "solve_modes"),
-    (OTHER_CHILD, "trace_modes", "trace_modes"),
-    (OTHER_CHILD, "effective_mass", "effective_mass")])
-def test_error_on_one_rank_inside_a_solve_ends_the_job(child, where, what):
+@pytest.mark.parametrize("where, what", [
+    ("pep", "solve_modes"), ("refine", "solve_modes"), ("trace_modes", "trace_modes"),
+    ("effective_mass", "effective_mass")])
+def test_error_on_one_rank_inside_a_solve_ends_the_job(where, what):
     env = dict(os.environ, **MPI_ENV, GRANSLEPC_ERROR_GRACE=str(ERROR_GRACE))
     proc = subprocess.Popen([shutil.which("mpiexec"), "-n", "2", sys.executable, "-c",
-                             child, where], stdout=subprocess.PIPE,
+                             HANG_CHILD, where], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env,
                             start_new_session=True)
     said, errors = [], []  # the ranks' lines may arrive interleaved: count words, not lines
