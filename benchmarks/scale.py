@@ -12,8 +12,9 @@ xi = 2e-7 s:
 1. assembly of the linear model;
 2. the 50 modes nearest a target on the cloud of damped modes near the reduced
    frequency 0.7 (PEP, shift-and-invert by MUMPS);
-3. one of them traced over 20 values of xi up to 0.6 of its critical damping
-   (continuation, one MUMPS LU per step);
+3. one mode near the target traced over 20 values of xi from 0 to 0.02 of 2 / omega_0
+   (damping ratios up to 2 %; continuation, about one MUMPS LU per step; the range
+   and why: ``benchmarks.worker.TRACE_RANGE``);
 4. the effective mass at 200 frequencies across the band of those 50 modes, by their
    modal expansion with the static correction (one LU of K) and direct solves at 3
    check frequencies that estimate the truncation error: the direct method would need

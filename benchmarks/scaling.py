@@ -8,7 +8,8 @@ the linear model; one MUMPS LU of P(sigma) (the operator of every shift-and-inve
 solve; its factor's size); the 20 modes nearest a target (PEP); the ~20 modes of a
 window under proportional damping (the shortcut; the window's independent count is
 not scaled: at contact damping its contour count took over 10 minutes at 1000 grains
-here); one mode traced over 20 values of xi; the effective mass at 10 frequencies
+here); one mode traced over 20 values of xi (damping ratios up to 2 %, as the scale
+run); the effective mass at 10 frequencies
 (direct solves; the time per frequency is what scales). The exponent p of
 ``time = c dof^p`` is fitted in log-log per task and rank count, and that of the peak
 memory above the import baseline.

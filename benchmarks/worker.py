@@ -16,7 +16,8 @@ damping xi = 2e-7 s unless ``"damping"``/``"xi"`` say otherwise):
   between modes; ``window_count`` "none" by default, the independent count is not
   scaled);
 - ``near``: the ``modes`` (50) modes nearest a target on the cloud (contact: PEP);
-- ``trace``: one mode near ``target`` followed over ``xi_points`` (20) values of xi;
+- ``trace``: one mode near ``target`` followed over ``xi_points`` (20) values of xi
+  from ``xi_min`` to ``xi_max`` times 2 / omega_0 (:data:`TRACE_RANGE`);
 - ``meff``: the effective mass at ``frequencies`` (200) frequencies, direct solves;
 - ``pipeline``: assembly, near, trace and meff in a row on one packing (the scale run),
   each stage timed.
@@ -39,6 +40,13 @@ from mpi4py import MPI
 from .harness import reset_peak, status_bytes
 
 MIB = 2.0**20
+#: the traced mode's xi range, as fractions of 2 / omega_0: damping ratios up to 2 %.
+#: The synthetic packings' spectra are dense (relative spacing 3e-5 at 3000 grains, less
+#: at more), and the continuation's step is bounded by the distance to the nearest
+#: other eigenvalue, so the steps grow with the path: at 3000 grains, 19 steps (13 LUs)
+#: up to 0.02, 27 up to 0.05 and 161 (207 LUs) from 0.02 to 0.6; at 1e4 grains on 2
+#: ranks 49 steps (32 LUs, 44 s) up to 0.05 and 593 s from 0.02 to 0.6.
+TRACE_RANGE = (0.0, 0.02)
 
 
 class Stages:
@@ -161,9 +169,13 @@ def main(argv=None):
         else:
             w0, _ = undamped_modes(problem, nev=1, target=target * fu)
             xi_c = 2.0 / float(w0[0])
-            grid = np.linspace(0.02, 0.6, int(a.get("xi_points", 20))) * xi_c
+            lo, hi = (float(a.get(k, v)) for k, v in zip(("xi_min", "xi_max"), TRACE_RANGE,
+                                                         strict=True))
+            grid = np.linspace(lo, hi, int(a.get("xi_points", 20))) * xi_c
             tr = st.run("trace", lambda: trace_modes(model, grid, start=[float(w0[0])]))
-            info["trace"] = {"xi_points": len(grid), "method": tr.method,
+            info["trace"] = {"xi_points": len(grid), "xi_over_xi_c": [lo, hi],
+                             "method": tr.method,
+                             **{k: int(v.sum()) for k, v in tr.work.items()},
                              "max_eta": float(np.nanmax(tr.backward_error))}
     if "meff" in tasks:
         from granslepc import effective_mass
