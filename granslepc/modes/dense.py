@@ -24,6 +24,9 @@ updates all 2n rows, for about 0.8 of its work (measured single-threaded on
 N = 400 frictionless; LAPACK through scipy's ``cython_lapack``). Heavier damping
 uses ``dgeev`` and the block choice. Without vectors (``vectors=False``):
 ``dgeev``'s eigenvalue-only path (``scipy.linalg.eigvals``), about half the work.
+With vectors, each eigenvalue is then replaced by the root nearest it of the
+complex-symmetric Rayleigh functional ``x^T P(z) x = 0`` of its vector, where that
+lowers the residual (:func:`_rayleigh_roots`; three sparse products for all pairs).
 
 Very heavy damping (``||B~|| > 1e3 sqrt(||K~||)``, up to n = 600 dofs): the slow
 roots are solved again by QZ on a pencil scaled at their own magnitude
@@ -175,7 +178,40 @@ def _dense_rank0(M, B, K, vectors: bool):
     else:
         X = sla.solve_triangular(L.T, X, lower=False)
     X /= np.linalg.norm(X, axis=0)[None, :]
-    return omega, X
+    return _rayleigh_roots(omega, X, M, B, K), X
+
+
+def _rayleigh_roots(omega, X, M, B, K):
+    """Each eigenvalue replaced by the root nearest it of ``x^T P(z) x = 0``, where better.
+
+    The complex-symmetric Rayleigh functional of the computed vector (M, B, K
+    symmetric: the left eigenvector is x itself) is stationary at an eigenpair, so
+    its root carries the square of the vector's error; QZ's own eigenvalue carries
+    the linearization's backward error, which grows with |omega| on a packing
+    (up to 71 eps at the top of N = 400's frictionless spectrum). The root
+    is kept where it lowers ``||P(z) x||`` (three sparse products for all pairs, on
+    rank 0, so the result does not depend on the number of ranks).
+    """
+    MX, BX, KX = (np.asarray(A @ X) for A in (M, B, K))
+    m, b, k = (np.einsum("ij,ij->j", X, AX) for AX in (MX, BX, KX))
+    ib = 1j * b
+    disc = np.sqrt(ib * ib + 4 * m * k)
+    q = -0.5 * np.where(np.abs(ib + disc) >= np.abs(ib - disc), ib + disc, ib - disc)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r1, r2 = q / m, -k / q
+    z = np.where(np.abs(r1 - omega) <= np.abs(r2 - omega), r1, r2)
+    scale = np.abs(m) * np.abs(omega) ** 2 + np.abs(b * omega) + np.abs(k)
+    usable = np.isfinite(z) & np.isfinite(omega) & \
+        (np.abs(m) * np.abs(omega) ** 2 > 1e-8 * scale)  # x^T M x ~ 0: no root to take
+    j = np.flatnonzero(usable)
+
+    def residual(w):
+        return np.linalg.norm((w * w) * MX[:, j] + (1j * w) * BX[:, j] - KX[:, j], axis=0)
+
+    keep = residual(z[j]) < residual(omega[j])
+    out = np.array(omega, dtype=complex)
+    out[j[keep]] = z[j[keep]]
+    return out
 
 
 #: Damping ratio tau = ||B~|| / sqrt(||K~||) above which the small roots are solved again

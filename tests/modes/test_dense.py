@@ -48,3 +48,33 @@ def test_eigenvalues_only():
     assert X is None
     np.testing.assert_allclose(np.sort_complex(omega), np.sort_complex(dense_modes(p)[0]),
                                rtol=1e-13)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_eigenvalues_of_a_commuting_family_to_a_few_eps(seed):
+    """Exact roots: M = I, K = Q diag(k) Q^T, B = Q diag(b) Q^T (each mode its own quadratic).
+
+    k spans two decades and the damping ratios 0.01-0.5. The eigenvalue QZ gives the
+    companion matrix carries that linearization's backward error, 35-55 eps relative
+    at the top of this spectrum (measured); the complex-symmetric Rayleigh root of
+    the computed vector, which replaces it where it lowers the residual, carries the
+    square of the vector's error: 6-9 eps measured. The bound, 16 eps, separates the
+    two.
+    """
+    n = 60
+    rng = np.random.default_rng(seed)
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    k = np.geomspace(1.0, 100.0, n)
+    b = 2 * rng.uniform(0.01, 0.5, n) * np.sqrt(k)
+    K, B = (Q * k) @ Q.T, (Q * b) @ Q.T
+    p = QuadraticEigenproblem.from_matrices(sp.identity(n, format="csr"),
+                                            sp.csr_matrix((B + B.T) / 2),
+                                            sp.csr_matrix((K + K.T) / 2))
+    disc = np.sqrt(4 * k - b * b + 0j)
+    exact = np.concatenate([(disc - 1j * b) / 2, (-disc - 1j * b) / 2])
+    omega, X = dense_modes(p)
+    err = np.abs(omega[:, None] - exact[None, :]).min(axis=1) / np.abs(omega)
+    assert err.max() <= 16 * np.finfo(float).eps
+    # every exact root found once
+    assert len(set(np.abs(exact[:, None] - omega[None, :]).argmin(axis=1))) == 2 * n
+    assert backward_errors(p, omega, X).max() <= 16 * np.finfo(float).eps
