@@ -189,8 +189,12 @@ def _rayleigh_roots(omega, X, M, B, K):
     its root carries the square of the vector's error; QZ's own eigenvalue carries
     the linearization's backward error, which grows with |omega| on a packing
     (up to 71 eps at the top of N = 400's frictionless spectrum). The root
-    is kept where it lowers ``||P(z) x||`` (three sparse products for all pairs, on
-    rank 0, so the result does not depend on the number of ranks).
+    is kept where it lowers ``||P(z) x||`` and moves the eigenvalue by at most
+    ``1e-10 |omega|``: a polish changes it at roundoff level (1e-14 relative here),
+    while at a defective eigenvalue (a double zero, an exceptional point) the two
+    computed values are about sqrt(eps) apart and their vectors do not pin them, so
+    the root is no better there. Three sparse products for all pairs, on rank 0, so
+    the result does not depend on the number of ranks.
     """
     MX, BX, KX = (np.asarray(A @ X) for A in (M, B, K))
     m, b, k = (np.einsum("ij,ij->j", X, AX) for AX in (MX, BX, KX))
@@ -201,8 +205,8 @@ def _rayleigh_roots(omega, X, M, B, K):
         r1, r2 = q / m, -k / q
     z = np.where(np.abs(r1 - omega) <= np.abs(r2 - omega), r1, r2)
     scale = np.abs(m) * np.abs(omega) ** 2 + np.abs(b * omega) + np.abs(k)
-    usable = np.isfinite(z) & np.isfinite(omega) & \
-        (np.abs(m) * np.abs(omega) ** 2 > 1e-8 * scale)  # x^T M x ~ 0: no root to take
+    usable = np.isfinite(z) & np.isfinite(omega) & (np.abs(z - omega) <= 1e-10 * np.abs(omega)) \
+        & (np.abs(m) * np.abs(omega) ** 2 > 1e-8 * scale)  # x^T M x ~ 0: no root to take
     j = np.flatnonzero(usable)
 
     def residual(w):
