@@ -16,7 +16,8 @@ for ``|mu| <= 1``, the bottom one (divided by mu) above (Higham, Li and Tisseur
 quadratic ``mu^2 + mu x^H B^ x / gamma + x^H K^ x / gamma^2 = 0`` of a unit
 eigenvector), so when ``||B^||_inf <= gamma`` (light damping, ``|mu| <= 2``) only
 the top block is needed, and only its n rows of the Schur vectors are formed:
-balancing and Hessenberg reduction (``dgebal``, ``dgehrd``, ``dorghr``), the
+balancing and Hessenberg reduction (``dgebal``, ``dgehrd``, ``dormhr`` for those
+rows of its Q), the
 multishift QR ``dlaqr0`` with its transformations applied to rows ``1..n`` of Z
 only (its ``iloz``, ``ihiz``), the eigenvectors V of the quasi-triangular T
 (``dtrevc``) and one product ``D Z[:n] V``. That is ``dgeev``'s algorithm, which
@@ -39,15 +40,19 @@ from __future__ import annotations
 import ctypes
 import functools
 
+import numba as nb
 import numpy as np
 import scipy.linalg as sla
 from scipy.linalg import cython_lapack, lapack
 
 from .._mpi import on_root
+from .._numba import ensure_cache
 from .requests import All, NearTarget, Pairs, Window
 from .strategy import ModeSolver
 
 __all__ = ["dense_modes", "DenseSolver", "DENSE_AUTO_MAX"]
+
+ensure_cache(__file__)  # a writable numba cache for the cache=True kernel below
 
 #: method="auto" solves problems with at most this many dofs densely.
 DENSE_AUTO_MAX = 200
@@ -66,8 +71,9 @@ def _capsule_function(name, nargs):
 
 @functools.cache
 def _lapack():
-    """``(dlaqr0, dtrevc)`` of the LAPACK scipy links (looked up once per process)."""
-    return _capsule_function("dlaqr0", 16), _capsule_function("dtrevc", 14)
+    """``(dlaqr0, dtrevc, dormhr)`` of the LAPACK scipy links (looked up once per process)."""
+    return (_capsule_function("dlaqr0", 16), _capsule_function("dtrevc", 14),
+            _capsule_function("dormhr", 14))
 
 
 def _ref(value, ctype=ctypes.c_int):
@@ -81,13 +87,13 @@ def _ptr(a):
 def _eig_rows(A, rows: int):
     """Eigenvalues of the real ``A`` (N x N) and rows ``[0, rows)`` of its right eigenvectors.
 
-    Diagonal balancing (``dgebal``) and Hessenberg reduction, then ``dlaqr0``
-    updating only those rows of the Schur vectors, ``dtrevc`` for the eigenvectors V
-    of T, and ``D Z[:rows] V``. Returns
+    Diagonal balancing (``dgebal``) and Hessenberg reduction (``dgehrd``; those rows of
+    its Q by ``dormhr``), then ``dlaqr0`` updating only those rows of the Schur
+    vectors, ``dtrevc`` for the eigenvectors V of T, and ``D Z[:rows] V``. Returns
     ``(lam (N,) complex, X (rows, N) complex)``, or None if the QR iteration failed
     (then ``dgeev`` is used). One process.
     """
-    laqr0, trevc = _lapack()
+    laqr0, trevc, ormhr_ = _lapack()
     N = A.shape[0]
     # diagonal balancing, as dgeev does (no permutation, so rows [0, rows) stay first):
     # A = D A_b D^-1, eigenvectors D x_b
@@ -95,11 +101,25 @@ def _eig_rows(A, rows: int):
     if info:
         return None
     ht, tau, info = lapack.dgehrd(A, lwork=int(lapack.dgehrd_lwork(N)[0]), overwrite_a=1)
-    q, info2 = lapack.dorghr(ht, tau, lwork=int(lapack.dorghr_lwork(N)[0]))
-    if info or info2:
+    if info:
         return None
-    Z = np.asfortranarray(q[:rows])
-    del q
+    # rows [0, rows) of the orthogonal Q of the reduction: E^T Q with dormhr (E the
+    # first rows columns of I), 3/4 of the work of forming Q with dorghr
+    Z = np.zeros((rows, N), order="F")
+    Z[np.arange(rows), np.arange(rows)] = 1.0
+    info = ctypes.c_int(0)
+
+    def ormhr(reflectors, Z, work, lwork):
+        ormhr_(ctypes.byref(ctypes.c_char(b"R")), ctypes.byref(ctypes.c_char(b"N")),
+               _ref(rows), _ref(N), _ref(1), _ref(N), _ptr(reflectors), _ref(N), _ptr(tau),
+               _ptr(Z), _ref(rows), _ptr(work), _ref(lwork), ctypes.byref(info))
+
+    query = np.zeros(1)
+    ormhr(ht, Z, query, -1)
+    lwork = max(int(query[0]), rows)
+    ormhr(ht, Z, np.zeros(lwork), lwork)
+    if info.value != 0:
+        return None
     H = np.asfortranarray(np.triu(ht, -1))
     del ht
     wr, wi = np.zeros(N), np.zeros(N)
@@ -196,26 +216,64 @@ def _rayleigh_roots(omega, X, M, B, K):
     the root is no better there. Three sparse products for all pairs, on rank 0, so
     the result does not depend on the number of ranks.
     """
-    MX, BX, KX = (np.asarray(A @ X) for A in (M, B, K))
-    m, b, k = (np.einsum("ij,ij->j", X, AX) for AX in (MX, BX, KX))
-    ib = 1j * b
-    disc = np.sqrt(ib * ib + 4 * m * k)
-    q = -0.5 * np.where(np.abs(ib + disc) >= np.abs(ib - disc), ib + disc, ib - disc)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r1, r2 = q / m, -k / q
-    z = np.where(np.abs(r1 - omega) <= np.abs(r2 - omega), r1, r2)
-    scale = np.abs(m) * np.abs(omega) ** 2 + np.abs(b * omega) + np.abs(k)
-    usable = np.isfinite(z) & np.isfinite(omega) & (np.abs(z - omega) <= 1e-10 * np.abs(omega)) \
-        & (np.abs(m) * np.abs(omega) ** 2 > 1e-8 * scale)  # x^T M x ~ 0: no root to take
-    j = np.flatnonzero(usable)
+    X = np.ascontiguousarray(X, dtype=complex)
+    n, k = X.shape
+    Xr = X.view(float).reshape(n, 2 * k)  # real and imaginary parts: real products
 
-    def residual(w):
-        return np.linalg.norm((w * w) * MX[:, j] + (1j * w) * BX[:, j] - KX[:, j], axis=0)
+    def product(A):
+        A = A.tocsr()
+        d = A.diagonal()
+        if A.nnz == np.count_nonzero(d):  # diagonal (a lumped mass)
+            return d[:, None] * X
+        return np.ascontiguousarray(A @ Xr).view(complex).reshape(n, k)
 
-    keep = residual(z[j]) < residual(omega[j])
-    out = np.array(omega, dtype=complex)
-    out[j[keep]] = z[j[keep]]
-    return out
+    z = np.empty_like(omega)
+    keep = np.zeros(len(omega), dtype=np.bool_)
+    _rayleigh_kernel(X, product(M), product(B), product(K), np.asarray(omega, complex), z,
+                     keep)
+    return np.where(keep, z, omega)
+
+
+@nb.njit(cache=True)
+def _rayleigh_kernel(X, MX, BX, KX, omega, z, keep):  # pragma: no cover (compiled)
+    """:func:`_rayleigh_roots` on the products (row-major (n, k)): z, and where to keep it."""
+    n, k = X.shape
+    m = np.zeros(k, np.complex128)
+    b = np.zeros(k, np.complex128)
+    c = np.zeros(k, np.complex128)
+    for i in range(n):
+        for j in range(k):
+            x = X[i, j]
+            m[j] += x * MX[i, j]
+            b[j] += x * BX[i, j]
+            c[j] += x * KX[i, j]
+    for j in range(k):
+        w = omega[j]
+        ib = 1j * b[j]
+        disc = np.sqrt(ib * ib + 4 * m[j] * c[j])
+        q = -0.5 * (ib + disc if abs(ib + disc) >= abs(ib - disc) else ib - disc)
+        zj = w
+        if q != 0 and m[j] != 0:
+            r1, r2 = q / m[j], -c[j] / q
+            zj = r1 if abs(r1 - w) <= abs(r2 - w) else r2
+        z[j] = zj
+        scale = abs(m[j]) * abs(w) ** 2 + abs(b[j] * w) + abs(c[j])
+        # x^T M x ~ 0: no root to take; a move above 1e-10 |w|: a defective eigenvalue
+        keep[j] = np.isfinite(zj.real) and np.isfinite(zj.imag) and np.isfinite(w.real) \
+            and np.isfinite(w.imag) and abs(zj - w) <= 1e-10 * abs(w) \
+            and abs(m[j]) * abs(w) ** 2 > 1e-8 * scale
+    old = np.zeros(k)
+    new = np.zeros(k)
+    for i in range(n):
+        for j in range(k):
+            if keep[j]:
+                w, zj = omega[j], z[j]
+                r = (w * w) * MX[i, j] + (1j * w) * BX[i, j] - KX[i, j]
+                s = (zj * zj) * MX[i, j] + (1j * zj) * BX[i, j] - KX[i, j]
+                old[j] += r.real * r.real + r.imag * r.imag
+                new[j] += s.real * s.real + s.imag * s.imag
+    for j in range(k):
+        keep[j] = keep[j] and new[j] < old[j]
 
 
 #: Damping ratio tau = ||B~|| / sqrt(||K~||) above which the small roots are solved again
