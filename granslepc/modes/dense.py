@@ -84,6 +84,15 @@ def _ptr(a):
     return a.ctypes.data_as(ctypes.c_void_p)
 
 
+def _upper_hessenberg(A):
+    """A with the entries below its subdiagonal zeroed, in place if A is Fortran-ordered."""
+    if not A.flags.f_contiguous:
+        return np.asfortranarray(np.triu(A, -1))
+    for j in range(A.shape[1] - 2):  # column by column: contiguous, no copy of A
+        A[j + 2:, j] = 0.0
+    return A
+
+
 def _eig_rows(A, rows: int):
     """Eigenvalues of the real ``A`` (N x N) and rows ``[0, rows)`` of its right eigenvectors.
 
@@ -120,7 +129,7 @@ def _eig_rows(A, rows: int):
     ormhr(ht, Z, np.zeros(lwork), lwork)
     if info.value != 0:
         return None
-    H = np.asfortranarray(np.triu(ht, -1))
+    H = _upper_hessenberg(ht)
     del ht
     wr, wi = np.zeros(N), np.zeros(N)
     info = ctypes.c_int(0)
@@ -136,7 +145,7 @@ def _eig_rows(A, rows: int):
     qr(H, Z, np.zeros(lwork), lwork)
     if info.value != 0:
         return None
-    T = np.asfortranarray(np.triu(H, -1))  # dlaqr0 uses the lower triangle as workspace
+    T = _upper_hessenberg(H)  # dlaqr0 uses the lower triangle as workspace
     del H
     V = np.zeros((N, N), order="F")
     m = ctypes.c_int(0)
