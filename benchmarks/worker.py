@@ -169,8 +169,8 @@ def main(argv=None):
         else:
             w0, _ = undamped_modes(problem, nev=1, target=target * fu)
             xi_c = 2.0 / float(w0[0])
-            lo, hi = (float(a.get(k, v)) for k, v in zip(("xi_min", "xi_max"), TRACE_RANGE,
-                                                         strict=True))
+            lo = float(a.get("xi_min", TRACE_RANGE[0]))
+            hi = float(a.get("xi_max", TRACE_RANGE[1]))
             grid = np.linspace(lo, hi, int(a.get("xi_points", 20))) * xi_c
             tr = st.run("trace", lambda: trace_modes(model, grid, start=[float(w0[0])]))
             info["trace"] = {"xi_points": len(grid), "xi_over_xi_c": [lo, hi],

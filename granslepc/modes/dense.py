@@ -85,10 +85,12 @@ def _ptr(a):
 
 
 def _upper_hessenberg(A):
-    """A with the entries below its subdiagonal zeroed, in place if A is Fortran-ordered."""
-    if not A.flags.f_contiguous:
-        return np.asfortranarray(np.triu(A, -1))
-    for j in range(A.shape[1] - 2):  # column by column: contiguous, no copy of A
+    """A with the entries below its subdiagonal zeroed, in place.
+
+    A is Fortran-ordered, as LAPACK returns it: column by column, the slices are
+    contiguous and A is not copied.
+    """
+    for j in range(A.shape[1] - 2):
         A[j + 2:, j] = 0.0
     return A
 
@@ -223,7 +225,9 @@ def _rayleigh_roots(omega, X, M, B, K):
     while at a defective eigenvalue (a double zero, an exceptional point) the two
     computed values are about sqrt(eps) apart and their vectors do not pin them, so
     the root is no better there. Three sparse products for all pairs, on rank 0, so
-    the result does not depend on the number of ranks.
+    the result does not depend on the number of ranks. The root is chosen by the
+    cancellation-free formula of the continuation's scalar
+    ``granslepc.continuation.tracer._rayleigh``, compiled here for all pairs at once.
     """
     X = np.ascontiguousarray(X, dtype=complex)
     n, k = X.shape
