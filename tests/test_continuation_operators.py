@@ -91,3 +91,40 @@ def test_dense_exactly_singular_is_a_solve_failure():
     fam.factor(2.5, 0.0)
     y = fam.solve(np.ones(n, complex))
     np.testing.assert_allclose((6.25 * M - K) @ y, np.ones(n), rtol=0, atol=8 * n * EPS * 16)
+
+
+def test_dense_compiled_krylov_equals_the_generic_loop():
+    """DenseFamily.deflated_krylov (compiled) gives the Krylov space of the tracer's loop.
+
+    Both run the same steps in different summation orders: they agree to rounding
+    amplified by the condition number of P(sigma), ``64 n eps cond(P)``.
+    """
+    from granslepc.continuation.tracer import ModeTracer, TraceSettings
+
+    M, C, K = _matrices()
+    n = M.shape[0]
+    _, fam = _families(M, C, K)
+    tracer = ModeTracer(fam, TraceSettings(eta_target=1e-12, krylov=4))
+    rng = np.random.default_rng(11)
+    x = rng.standard_normal(n) + 1j * rng.standard_normal(n)
+    x /= np.linalg.norm(x)
+    Mx, Cx = M @ x, C @ x
+    sigma, xi, w = 1.3 - 0.2j, 0.3, 1.25 - 0.21j
+    fam.factor(sigma, xi)
+    P = (sigma * sigma * M + 1j * sigma * xi * C - K).toarray()
+    tol = 64 * n * EPS * np.linalg.cond(P)
+    qx = (2 * w * Mx + 1j * xi * Cx) / (x @ (2 * w * Mx + 1j * xi * Cx))
+    coef = np.array([2 * sigma, 1j * xi])
+    px = coef @ np.array([Mx, Cx])
+    u = rng.standard_normal(n).astype(complex)
+    V0, P0 = tracer._krylov(u, x, qx, px, coef, 4)
+    solves = fam.solves
+    V1, P1 = fam.deflated_krylov(u, x, qx, px, coef, 4)
+    assert fam.solves == solves + 4
+    assert V1.shape == V0.shape == (n, 4) and P1.shape == P0.shape == (3, 4, 4)
+    assert np.max(np.abs(V1 - V0)) <= tol
+    for A, B in zip(P0, P1, strict=True):
+        assert np.max(np.abs(A - B)) <= tol * np.max(np.abs(A))
+    # orthonormal, and deflated: no component along x in the P'(w)-weighted sense
+    np.testing.assert_allclose(V1.conj().T @ V1, np.eye(4), atol=tol)
+    assert np.max(np.abs(qx @ V1)) <= tol

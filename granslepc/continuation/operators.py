@@ -116,6 +116,99 @@ def _three_block_products(indptr, indices, m, c, k, X, out):  # pragma: no cover
             out[2, i, col] = sk[col]
 
 
+@nb.njit(cache=True)
+def _dense_p(M, C, K, a, b):  # pragma: no cover (compiled)
+    """``a M + b C - K`` (complex, Fortran order for LAPACK) from real dense M, C, K."""
+    n = M.shape[0]
+    P = np.empty((n, n), np.complex128).T  # a Fortran-ordered view
+    for j in range(n):
+        for i in range(n):
+            P[i, j] = a * M[i, j] + b * C[i, j] - K[i, j]
+    return P
+
+
+@nb.njit(cache=True)
+def _lu_solve(lu, piv, b):  # pragma: no cover (compiled)
+    """``P^-1 b`` from LAPACK getrf's (lu, piv) (0-based pivots), as getrs computes it."""
+    n = b.shape[0]
+    y = b.copy()
+    for i in range(n):
+        p = piv[i]
+        if p != i:
+            t = y[i]
+            y[i] = y[p]
+            y[p] = t
+    for i in range(n):  # L y = P b, unit diagonal
+        s = y[i]
+        for j in range(i):
+            s -= lu[i, j] * y[j]
+        y[i] = s
+    for i in range(n - 1, -1, -1):  # U x = y
+        s = y[i]
+        for j in range(i + 1, n):
+            s -= lu[i, j] * y[j]
+        y[i] = s / lu[i, i]
+    return y
+
+
+@nb.njit(cache=True)
+def _stack_products(stack, u, W, row):  # pragma: no cover (compiled)
+    """``M u, C u, K u`` into ``W[1:, row]`` (stack = [M; C; K], real)."""
+    n = u.shape[0]
+    for i in range(n):
+        sm = 0j
+        sc = 0j
+        sk = 0j
+        for j in range(n):
+            uj = u[j]
+            sm += stack[i, j] * uj
+            sc += stack[n + i, j] * uj
+            sk += stack[2 * n + i, j] * uj
+        W[1, row, i] = sm
+        W[2, row, i] = sc
+        W[3, row, i] = sk
+
+
+@nb.njit(cache=True)
+def _deflated_krylov(lu, piv, stack, u, x, qx, px, c0, c1, W, P):  # pragma: no cover
+    """Kernel of :meth:`DenseFamily.deflated_krylov` (W (4, k, n), P (3, k, k)).
+
+    Returns (vectors, solves); the projections fill ``P[:, :q, :q]``.
+    """
+    k = W.shape[1]
+    q = k
+    used = 0
+    for j in range(k):
+        a = np.sum(qx * u)
+        # the products of u = V[j - 1] go to its row (kept for the projection);
+        # before the first vector they are scratch in the last row
+        row = j - 1 if j else k - 1
+        _stack_products(stack, u, W, row)
+        v = _lu_solve(lu, piv, c0 * W[1, row] + c1 * W[2, row] - a * px)
+        used += 1
+        v = v - np.sum(qx * v) * x
+        if j:
+            for _ in range(2):  # classical Gram-Schmidt, twice
+                h = np.zeros(j, np.complex128)
+                for i in range(j):
+                    h[i] = np.vdot(W[0, i], v)
+                for i in range(j):
+                    v = v - h[i] * W[0, i]
+        nv = np.sqrt(np.vdot(v, v).real)
+        if not nv > 0:
+            q = j
+            break
+        u = v / nv
+        W[0, j] = u
+    if q == k:
+        _stack_products(stack, W[0, k - 1], W, k - 1)
+    for a in range(3):
+        for i in range(q):
+            for j in range(q):
+                P[a, i, j] = np.sum(W[0, i] * W[a + 1, j])
+    return q, used
+
+
 class _Slot:
     """One factorization of P kept for later solves: its matrix, solver and shift."""
 
@@ -413,8 +506,6 @@ class DenseFamily(_Family):
         # [M; C; K] stacked: the three products of a complex vector are one real
         # matrix product with its (real, imaginary) columns, without a complex copy
         self._stack = np.ascontiguousarray(np.vstack([M, C, K]))
-        # the entries of M, C, K side by side (n^2, 3): P(omega, xi) is one real product
-        self._entries = np.ascontiguousarray(self._stack.reshape(3, self.n * self.n).T)
         self.rows = (0, self.n)
         self.is_last = True
         self._petsc = None
@@ -450,10 +541,7 @@ class DenseFamily(_Family):
 
     def factor(self, omega, xi):
         """LU (LAPACK getrf) of ``P(omega, xi)``."""
-        a, b = omega * omega, 1j * omega * xi
-        coef = np.array([[a.real, a.imag], [b.real, b.imag], [-1.0, 0.0]])
-        # (real, imaginary) parts of a M + b C - K, entry by entry, viewed as complex
-        P = (self._entries @ coef).view(complex).reshape(self.n, self.n)
+        P = _dense_p(self.Md, self.Cd, self.Kd, omega * omega, 1j * omega * xi)
         lu, piv, info = _getrf(P, overwrite_a=True)
         # info > 0: an exactly zero pivot; info < 0 cannot happen (valid arguments)
         if info != 0 or not np.all(np.isfinite(lu)):
@@ -468,6 +556,31 @@ class DenseFamily(_Family):
         lu, piv = self._slot.ksp
         x, _ = _getrs(lu, piv, np.asarray(b, complex))
         return x
+
+    def deflated_krylov(self, u, x, qx, px, coef, k):
+        """The Krylov space of the tracer's neighbour estimate, compiled (one call).
+
+        The same steps as the loop of ``ModeTracer._krylov``: ``k`` times
+        ``v = P(sigma)^-1 (coef . [M u; C u] - (qx . u) px)`` with the last
+        factorization, ``v <- v - (qx . v) x``, classical Gram-Schmidt twice
+        against the vectors so far, ``u = v / |v|``; it stops early if v vanishes.
+
+        Returns
+        -------
+        V : (n, q) complex ndarray
+            The q <= k orthonormal Krylov vectors.
+        P : (3, q, q) complex ndarray
+            ``V^T M V, V^T C V, V^T K V`` (no conjugate).
+        """
+        lu, piv = self._slot.ksp
+        W = np.empty((4, k, self.n), complex)  # rows: contiguous vectors for the kernel
+        P = np.empty((3, k, k), complex)
+        q, used = _deflated_krylov(lu, piv, self._stack, np.asarray(u, complex),
+                                   np.asarray(x, complex), np.asarray(qx, complex),
+                                   np.asarray(px, complex), complex(coef[0]),
+                                   complex(coef[1]), W, P)
+        self.solves += used
+        return W[0, :q].T, P[:, :q, :q]
 
     def fold_solve(self, s, xi, cols, rows, corner, rhs, rhs_border):
         """Dense counterpart of :meth:`SparseFamily.fold_solve`."""

@@ -78,20 +78,23 @@ import math
 import warnings
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 import scipy.linalg as sla
 
+from .._numba import ensure_cache
 from ..errors import ContinuationWarning, ConvergenceError, InputError
 from .operators import OPTIONS_PREFIX, SolveFailure
 
 __all__ = ["TraceSettings", "ModeTracer", "BranchResult"]
 
 log = logging.getLogger(__name__)
+ensure_cache(__file__)  # a writable numba cache for the cache=True kernels below
 
 _EPS = np.finfo(float).eps
-#: LAPACK for the small projected problems (QZ, eigenvalues, a linear solve), without
-#: the checks of scipy's and numpy's wrappers around them
-_ggev, _geev, _gesv = sla.get_lapack_funcs(("ggev", "geev", "gesv"), dtype=complex)
+#: LAPACK QZ for the subspace corrector's projected problems, without the checks of
+#: scipy's and numpy's wrappers around it
+_ggev, = sla.get_lapack_funcs(("ggev",), dtype=complex)
 
 
 @dataclass(frozen=True)
@@ -429,7 +432,7 @@ class ModeTracer:
         fam = self.fam
         x = np.asarray(x, complex)
         # x^T M x, x^T C x, x^T K x, x^H M x, x^H C x, x^H x: one sum over ranks
-        s = _allsum(fam, np.concatenate((A @ x, A[:2] @ x.conj(), [np.vdot(x, x)])))
+        s = _allsum(fam, _pair_sums(A, x))
         xx = s[5].real
         nx = math.sqrt(xx) if xx > 0 else 0.0
         if not (nx > 0 and math.isfinite(nx)):
@@ -440,8 +443,8 @@ class ModeTracer:
         w = complex(guess) if fixed else _rayleigh(m, c, k, xi, guess)
         if axis:
             w = 1j * w.imag
-        r = np.array([w * w, 1j * w * xi, -1.0]) @ A
-        rn = math.sqrt(_allsum(fam, np.vdot(r, r).real))
+        r, rr = _residual(A, w * w, 1j * w * xi)
+        rn = math.sqrt(_allsum(fam, rr))
         eta = float(rn / fam.weight(w, xi))
         return _Point(xi=float(xi), omega=complex(w), x=x, Mx=A[0], Cx=A[1], residual=r, m=m,
                       c=c, hm=float(hm), hc=float(hc), eta=eta)
@@ -722,65 +725,67 @@ class ModeTracer:
         sigma, xi, w = fam.shift, pt.xi, pt.omega
         u = self._start_vector() if seed is None else self._start_vector() + seed.x
         k = self.cfg.krylov
-        W = np.empty((4, len(u), k), complex)  # the Krylov vectors V and M V, C V, K V
-        V = W[0]
         # x^T P'(w) v = (P'(w) x) . v (P' symmetric): the projector's coefficient is one
         # dot product with q = P'(w) x / x^T P'(w) x; P'(sigma) x is common to every step
         qx = ((2 * w) * pt.Mx + (1j * xi) * pt.Cx) / pt.pprime
         coef = np.array([2 * sigma, 1j * xi])  # P'(sigma) = coef . [M; C]
         px = coef @ np.array([pt.Mx, pt.Cx])
         try:
-            for j in range(k):
-                a = fam.sums(np.dot(qx, u))[0]
-                if j:  # u = V[:, j - 1]: its products are kept for the projection below
-                    A = fam.apply(u)
-                    W[1:, :, j - 1] = A
-                else:
-                    A = fam.apply_mc(u)
-                # P(sigma)^-1 P'(sigma) (u - a x), then its component along x removed
-                v = fam.solve(coef @ A[:2] - a * px)
-                v = v - fam.sums(np.dot(qx, v))[0] * pt.x
-                if j:
-                    B = V[:, :j]
-                    for _ in range(2):  # classical Gram-Schmidt, twice
-                        v = v - B @ _allsum(fam, B.T @ v.conj()).conj()
-                nv = math.sqrt(_allsum(fam, np.vdot(v, v).real))
-                if not nv > 0:
-                    k = j
-                    break
-                u = V[:, j] = v / nv
-            if k == 0:
+            if fam.kind == "dense":  # the same loop, compiled
+                V, (Mp, Cp, Kp) = fam.deflated_krylov(u, pt.x, qx, px, coef, k)
+            else:
+                V, (Mp, Cp, Kp) = self._krylov(u, pt.x, qx, px, coef, k)
+            if V.shape[1] == 0:
                 return None
-            if k == self.cfg.krylov:
-                W[1:, :, k - 1] = fam.apply(V[:, k - 1])
-            W = W[:, :, :k]
-            V = W[0]
-            Mp, Cp, Kp = _allsum(fam, np.matmul(V.T[None], W[1:]))
-            # z^2 Mp + i z xi Cp - Kp = 0 as a 2k companion matrix (LAPACK gesv, geev)
-            _, _, MiKC, info = _gesv(Mp, np.hstack([Kp, Cp]))
-            if info != 0:
-                return None  # Mp singular
-            L = np.zeros((2 * k, 2 * k), complex)
-            L[:k, k:] = np.eye(k)
-            L[k:, :k], L[k:, k:] = MiKC[:, :k], (-1j * xi) * MiKC[:, k:]
-            z, _, Y, info = _geev(L, compute_vl=0)
-            if info != 0:
-                return None
+            found, z, y, m, c = _nearest_ritz(Mp, Cp, Kp, xi, w)
         except (SolveFailure, np.linalg.LinAlgError, sla.LinAlgError, ValueError):
             return None
-        ok = np.isfinite(z) & (np.abs(z - w) > 1e-8 * abs(w))
-        if not np.any(ok):
+        if not found:
             return None
-        j = int(np.flatnonzero(ok)[np.argmin(np.abs(z[ok] - w))])
-        y = Y[:k, j]
         x = V @ y
         nx2 = float(np.real(_allsum(fam, np.vdot(x, x))))
         if not nx2 > 0:
             return None
         # x^T M x = y^T Mp y and x^T C x = y^T Cp y: the Ritz pair's tangent needs no product
-        return _Point(xi=xi, omega=complex(z[j]), x=x / np.sqrt(nx2), Mx=None, Cx=None,
-                      residual=None, m=complex(y @ Mp @ y) / nx2, c=complex(y @ Cp @ y) / nx2,
+        return _Point(xi=xi, omega=complex(z), x=x / np.sqrt(nx2), Mx=None, Cx=None,
+                      residual=None, m=complex(m) / nx2, c=complex(c) / nx2,
                       hm=np.nan, hc=np.nan, eta=np.nan)
+
+    def _krylov(self, u, x, qx, px, coef, k):
+        """The Krylov space of :meth:`_neighbour`: V (n_local, q), q <= k, and V^T [M, C, K] V.
+
+        ``k`` times ``v = P(sigma)^-1 (coef . [M u; C u] - (qx . u) px)`` with the
+        factorization in use, ``v <- v - (qx . v) x``, classical Gram-Schmidt twice,
+        ``u = v / |v|``; it stops early if v vanishes. (``DenseFamily.deflated_krylov``
+        is the same loop compiled.)
+        """
+        fam = self.fam
+        W = np.empty((4, len(u), k), complex)  # the Krylov vectors V and M V, C V, K V
+        V = W[0]
+        q = k
+        for j in range(k):
+            a = fam.sums(np.dot(qx, u))[0]
+            if j:  # u = V[:, j - 1]: its products are kept for the projection
+                A = fam.apply(u)
+                W[1:, :, j - 1] = A
+            else:
+                A = fam.apply_mc(u)
+            # P(sigma)^-1 P'(sigma) (u - a x), then its component along x removed
+            v = fam.solve(coef @ A[:2] - a * px)
+            v = v - fam.sums(np.dot(qx, v))[0] * x
+            if j:
+                B = V[:, :j]
+                for _ in range(2):  # classical Gram-Schmidt, twice
+                    v = v - B @ _allsum(fam, B.T @ v.conj()).conj()
+            nv = math.sqrt(_allsum(fam, np.vdot(v, v).real))
+            if not nv > 0:
+                q = j
+                break
+            u = V[:, j] = v / nv
+        if q == k:
+            W[1:, :, k - 1] = fam.apply(V[:, k - 1])
+        W = W[:, :, :q]
+        return W[0], _allsum(fam, np.matmul(W[0].T[None], W[1:]))
 
     def _adapt(self, new: _Point, old: _Point, h, omega_p, order):
         """Next step size from the predictor error just seen.
@@ -1154,6 +1159,66 @@ def _carried(nb: _Point, h) -> _Point:
     moved.omega = nb.omega + h * nb.tangent
     moved.xi = nb.xi + h
     return moved
+
+
+@nb.njit(cache=True)
+def _pair_sums(A, x):  # pragma: no cover (compiled)
+    """Local parts of ``x^T M x, x^T C x, x^T K x, x^H M x, x^H C x, x^H x``.
+
+    A = [M x; C x; K x] (3, n_local).
+    """
+    out = np.zeros(6, np.complex128)
+    for i in range(x.shape[0]):
+        v = x[i]
+        vc = np.conj(v)
+        out[0] += A[0, i] * v
+        out[1] += A[1, i] * v
+        out[2] += A[2, i] * v
+        out[3] += A[0, i] * vc
+        out[4] += A[1, i] * vc
+        out[5] += (v * vc).real
+    return out
+
+
+@nb.njit(cache=True)
+def _residual(A, a, b):  # pragma: no cover (compiled)
+    """``r = a M x + b C x - K x`` from A = [M x; C x; K x], and the local part of ``|r|^2``."""
+    n = A.shape[1]
+    r = np.empty(n, np.complex128)
+    rr = 0.0
+    for i in range(n):
+        v = a * A[0, i] + b * A[1, i] - A[2, i]
+        r[i] = v
+        rr += v.real * v.real + v.imag * v.imag
+    return r, rr
+
+
+@nb.njit(cache=True)
+def _nearest_ritz(Mp, Cp, Kp, xi, w):  # pragma: no cover (compiled)
+    """Eigenpair of ``z^2 Mp + i z xi Cp - Kp`` nearest w other than w itself.
+
+    The 2k companion matrix ``[[0, I], [Mp^-1 Kp, -i xi Mp^-1 Cp]]`` (LAPACK gesv,
+    geev). Returns (found, z, y, y^T Mp y, y^T Cp y); found is False when no
+    eigenvalue is finite and farther than ``1e-8 |w|`` from w.
+    """
+    k = Mp.shape[0]
+    MiKC = np.linalg.solve(Mp, np.hstack((Kp, Cp)))
+    L = np.zeros((2 * k, 2 * k), np.complex128)
+    for i in range(k):
+        L[i, k + i] = 1.0
+    L[k:, :k] = MiKC[:, :k]
+    L[k:, k:] = (-1j * xi) * MiKC[:, k:]
+    z, Y = np.linalg.eig(L)
+    best, dist = -1, np.inf
+    for j in range(2 * k):
+        d = abs(z[j] - w)
+        if np.isfinite(z[j].real) and np.isfinite(z[j].imag) and d > 1e-8 * abs(w) \
+                and d < dist:
+            best, dist = j, d
+    y = np.ascontiguousarray(Y[:k, max(best, 0)])
+    if best < 0:
+        return False, 0j, y, 0j, 0j
+    return True, z[best], y, y @ (Mp @ y), y @ (Cp @ y)
 
 
 def _rayleigh(m, c, k, xi, guess) -> complex:
