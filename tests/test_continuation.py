@@ -284,7 +284,8 @@ def _scalar_root(lam, c, xi, branch):
     return -1j * (b - r) / 2 if branch == "slow" else -1j * (b + r) / 2
 
 
-def test_near_crossing_without_swap():
+@pytest.mark.parametrize("method", ["auto", "mumps"])
+def test_near_crossing_without_swap(method):
     """Decoupled modes in a rotated basis (dense eigenvectors), closer than the step:
     modes 0 and 1 stay within 1e-4 of each other over the whole path while each moves ~5e-2
     per grid step; the fast overdamped branches of modes 2 and 3 cross each other exactly
@@ -294,7 +295,7 @@ def test_near_crossing_without_swap():
     problem = _rotated_diagonal(lam, c)
     xi = np.linspace(0.0, 1.93, 39)  # no grid point within 1e-6 of an xi_c
     traced = [0, 1, 2, 3]
-    tr = trace_modes(problem, xi, start=np.sqrt(lam[traced]))
+    tr = trace_modes(problem, xi, start=np.sqrt(lam[traced]), method=method)
     # the near pair is closer than the step: gap << motion per grid step
     w_a = _scalar_root(lam[0], c[0], xi, "under")
     w_b = _scalar_root(lam[1], c[1], xi, "under")
@@ -317,6 +318,40 @@ def test_near_crossing_without_swap():
             np.testing.assert_allclose(tr.xi_c[col], xc, rtol=1e-10)
         else:
             assert np.isnan(tr.xi_c[col])
+
+
+@pytest.mark.parametrize("basis_max", [128, 6])
+def test_sparse_path_equals_dense(monkeypatch, basis_max):
+    """The sparse path (MUMPS, the subspace corrector on each mode's path basis) traces
+    the same branches as the dense path (LAPACK, Newton alone), contact damping, N = 14,
+    four modes through xi_c. With a path basis of 6 vectors it restarts all along the
+    paths, and still agrees."""
+    from granslepc.continuation import trace as trace_module
+    from granslepc.continuation.tracer import TraceSettings, _PathBasis
+
+    monkeypatch.setattr(trace_module, "TraceSettings",
+                        functools.partial(TraceSettings, basis_max=basis_max))
+    restarts = []
+    restart = _PathBasis.restart
+    monkeypatch.setattr(_PathBasis, "restart",
+                        lambda self, vectors: restarts.append(1) or restart(self, vectors))
+    model = _model(14, "slip", "contact")
+    w0, _ = _undamped(14, "slip")
+    starts = w0[[5, 20, 30, 41]]
+    xi = np.linspace(0.0, 1.3 * 2 / starts[0], 40)
+    dense = trace_modes(model, xi, start=starts, method="dense")
+    sparse = trace_modes(model, xi, start=starts, method="mumps")
+    assert np.all(np.isfinite(dense.xi_c))
+    scale = np.abs(dense.omega_n0)[None, :]
+    assert np.max(np.abs(sparse.omega - dense.omega) / scale) <= PATH_RTOL
+    past = ~np.isnan(dense.partner)
+    np.testing.assert_array_equal(past, ~np.isnan(sparse.partner))
+    assert np.max(np.abs(sparse.partner - dense.partner)[past] /
+                  np.broadcast_to(scale, past.shape)[past]) <= PATH_RTOL
+    np.testing.assert_allclose(sparse.xi_c, dense.xi_c, rtol=1e-10)
+    assert sparse.backward_error.max() <= 1e-12
+    # the small basis restarted many times; the default one never filled up (n = 42)
+    assert (len(restarts) > 20) if basis_max == 6 else not restarts
 
 
 # ------------------------------------------------------------------ the result

@@ -92,9 +92,10 @@ log = logging.getLogger(__name__)
 ensure_cache(__file__)  # a writable numba cache for the cache=True kernels below
 
 _EPS = np.finfo(float).eps
-#: LAPACK QZ for the subspace corrector's projected problems, without the checks of
-#: scipy's and numpy's wrappers around it
-_ggev, = sla.get_lapack_funcs(("ggev",), dtype=complex)
+#: LAPACK linear solves for the path basis's projected problems, without the checks of
+#: scipy's and numpy's wrappers around them
+_zgesv, = sla.get_lapack_funcs(("gesv",), dtype=complex)
+_dgesv, = sla.get_lapack_funcs(("gesv",), dtype=float)
 
 
 @dataclass(frozen=True)
@@ -129,8 +130,11 @@ class TraceSettings:
     krylov : int
         Krylov dimension (solves) of the neighbour estimate at every step.
     history : int
-        Eigenvectors of the last points of a branch that span, with the
-        prediction, the first search space of the subspace corrector.
+        Eigenvectors of the last points of a branch from which the path basis
+        of the subspace corrector starts again when it is full.
+    basis_max : int
+        Dimension of the path basis of a traced mode (its eigenvectors and the
+        corrector's expansions) at which it starts again.
     subspace_rate : float
         The subspace corrector goes on while each expansion reduces the
         backward error by at least this factor.
@@ -153,6 +157,7 @@ class TraceSettings:
     gap_floor: float = 1e-6
     krylov: int = 3
     history: int = 5
+    basis_max: int = 128
     subspace_rate: float = 0.5
     subspace_max: int = 10
     neighbour_every: int = 4
@@ -343,60 +348,119 @@ class _NearEP(Exception):
         self.pt, self.prev = pt, prev
 
 
-class _Basis:
-    """An orthonormal search space V (local rows) with M V, C V, K V and its projections.
+class _PathBasis:
+    """A real orthonormal basis V (local rows) of one traced mode's path, grown as it goes.
 
-    ``W`` (4, n_local, size): V, M V, C V, K V column by column; ``P`` (3, size, size):
-    ``V^T M V, V^T C V, V^T K V`` (complex symmetric, no conjugate). :meth:`add`
-    orthonormalizes a vector into V, :meth:`update` computes the products of the
-    columns added since the last update (one block product) and extends the
-    projections by their rows and columns (one sum over ranks). ``real``: the
-    vectors are made real first (an axis branch, where P is real).
+    The eigenvectors of one mode along its whole path in xi, through its
+    exceptional point and on both overdamped branches after it, lie close to a
+    space of small dimension: on the shipped N = 400 packing (1200 unknowns)
+    the vectors of each traced mode of the paper's Fig. 4 have numerical rank
+    50 to 110 at 1e-10 relative. The subspace corrector keeps one such basis per
+    traced mode, shared by the mode and its partner branch: the eigenvectors
+    Newton converged to and every expansion of the corrector are added to it, so
+    that later steps find their pair in it with few solves or none.
+
+    V is real (the real and imaginary parts of a vector are added), so that the
+    projections ``P = [V^T M V, V^T C V, V^T K V]`` (3, q, q) are real
+    symmetric and an axis branch's Ritz pairs lie exactly on the axis.
+    ``W[j] = [v_j, M v_j, C v_j, K v_j]`` (size, 4, n_local) keeps each vector
+    with its products.
     """
 
-    def __init__(self, fam, size, real):
+    def __init__(self, fam, size):
         self.fam = fam
-        self.real = real
-        self.W = np.empty((4, fam.rows[1] - fam.rows[0], size), complex)
-        self.P = np.empty((3, size, size), complex)
-        self.q = 0  # columns of V
-        self.done = 0  # columns with products and projections
+        self.W = np.empty((size, 4, fam.rows[1] - fam.rows[0]))
+        self.P = np.empty((3, size, size))
+        self.q = 0
 
-    def add(self, v) -> bool:
-        """Orthonormalize v against V (classical Gram-Schmidt, twice) and append it.
+    @property
+    def full(self) -> bool:
+        return self.q == self.W.shape[0]
 
-        False (nothing added) if v is numerically in the span of V, or V is full.
+    def restart(self, vectors):
+        """Empty V, then add ``vectors``."""
+        self.q = 0
+        for v in vectors:
+            self.add(v)
+
+    def add(self, v) -> int:
+        """Add the real and imaginary parts of v, as far as they are not in span(V).
+
+        Classical Gram-Schmidt, twice; a part whose component outside span(V) is
+        below ``1e-12`` of its norm is dropped, and so is what does not fit.
+        Returns the number of vectors added (0, 1 or 2).
         """
-        fam, q = self.fam, self.q
-        if q == self.W.shape[2]:
-            return False
-        v = np.asarray(v, complex)
-        if self.real:
-            v = v.real.astype(complex)
-        n0 = np.sqrt(fam.sums(np.vdot(v, v).real)[0].real)
-        if q:
-            V = self.W[0, :, :q]
-            for _ in range(2):  # V^H v as conj(V^T conj(v)): no conjugate copy of V
-                v = v - V @ _allsum(fam, V.T @ v.conj()).conj()
-        nv = np.sqrt(fam.sums(np.vdot(v, v).real)[0].real)
-        if not nv > 1e-8 * n0:
-            return False
-        self.W[0, :, q] = v / nv
-        self.q = q + 1
-        return True
+        fam, W, P = self.fam, self.W, self.P
+        added = 0
+        for part in (v.real, v.imag):
+            q = self.q
+            if q == W.shape[0]:
+                break
+            n0 = math.sqrt(_allsum(fam, part @ part))
+            if not n0 > 0:
+                continue
+            u = part
+            if q:
+                V = W[:q, 0]
+                for _ in range(2):
+                    u = u - _allsum(fam, V @ u) @ V
+            nu = math.sqrt(_allsum(fam, u @ u))
+            if not nu > 1e-12 * n0:
+                continue
+            u = u / nu
+            W[q, 0] = u
+            W[q, 1:] = fam.apply(u.astype(complex)).real
+            row = _allsum(fam, W[q, 1:] @ W[:q + 1, 0].T)  # (3, q + 1): v_q^T A V
+            P[:, q, :q + 1] = row
+            P[:, :q + 1, q] = row
+            self.q = q + 1
+            added += 1
+        return added
 
-    def update(self):
-        """Products and projections of the columns added since the last update."""
-        j0, j1 = self.done, self.q
-        if j0 == j1:
-            return
-        W, P = self.W, self.P
-        W[1, :, j0:j1], W[2, :, j0:j1], W[3, :, j0:j1] = self.fam.apply_block(W[0, :, j0:j1])
-        # rows 0..j1 of the new columns: V^T (A V_new) for A = M, C, K, one sum
-        new = _allsum(self.fam, np.matmul(W[0, :, :j1].T[None], W[1:, :, j0:j1]))
-        P[:, :j1, j0:j1] = new
-        P[:, j0:j1, :j0] = np.transpose(new[:, :j0, :], (0, 2, 1))  # A symmetric
-        self.done = j1
+    def coefficients(self, x):
+        """``V^T x`` for a complex x (local rows; one sum over ranks)."""
+        V = self.W[:self.q, 0]
+        return _allsum(self.fam, V @ x.real + 1j * (V @ x.imag))
+
+    def combine(self, y):
+        """``[V y; M V y; C V y; K V y]`` (4, n_local), complex, for coefficients y."""
+        q = self.q
+        out = np.array([y.real, y.imag]) @ self.W[:q].reshape(q, -1)
+        return (out[0] + 1j * out[1]).reshape(4, -1)
+
+    def ritz(self, xi, z, y, axis):
+        """The projected eigenpair from (z, y) by Rayleigh-functional iteration; (z, y).
+
+        ``y <- Pp(z)^-1 Pp'(z) y`` with ``Pp(z) = z^2 Mp + i z xi Cp - Kp``, then z
+        the root nearest z of ``y^T Pp(z) y = 0``: inverse iteration with the
+        Rayleigh shift, locally cubic for a complex-symmetric family. Up to 8
+        iterations, until z moves by less than ``1e-10 |z|``. On the axis
+        (``axis``) in real arithmetic with ``z = -i s``. The pair is checked by
+        the caller, with the full residual.
+        """
+        q = self.q
+        Mp, Cp, Kp = self.P[:, :q, :q]
+        if axis:
+            y = np.ascontiguousarray(y.real)
+        for _ in range(8):
+            if axis:  # P(-i s) = -s^2 M + s xi C - K, P'(-i s) y = i (xi C - 2 s M) y
+                s = -z.imag
+                _, _, v, info = _dgesv((-s * s) * Mp + (s * xi) * Cp - Kp,
+                                       (xi * Cp - (2 * s) * Mp) @ y)
+            else:
+                _, _, v, info = _zgesv((z * z) * Mp + (1j * z * xi) * Cp - Kp,
+                                       (2 * z) * (Mp @ y) + (1j * xi) * (Cp @ y))
+            if info != 0 or not np.all(np.isfinite(v)):
+                break  # z is an eigenvalue of the projection to roundoff: y is its vector
+            y = v / np.linalg.norm(v)
+            w = _rayleigh(y @ Mp @ y, y @ Cp @ y, y @ Kp @ y, xi, z)
+            if axis:
+                w = 1j * w.imag
+            moved = abs(w - z)
+            z = w
+            if moved <= 1e-10 * abs(z):
+                break
+        return z, y
 
 
 class ModeTracer:
@@ -415,6 +479,7 @@ class ModeTracer:
         self.cfg = settings
         self._pep = None
         self._u0 = None
+        self._basis = None  # the path basis of the mode being traced (sparse families)
         self.steps = 0
         self.fallbacks = 0
         self.folds = 0
@@ -499,6 +564,8 @@ class ModeTracer:
             for _ in range(cfg.max_newton + 1):
                 if cur.eta <= cfg.eta_target:
                     why = accept(cur)
+                    if why is None and self._basis is not None and not self._basis.full:
+                        self._basis.add(cur.x)  # Newton's pair: into the path basis
                     return (cur, None) if why is None else (None, why)
                 fresh = fresh_next or sigma is None
                 if fresh:
@@ -524,23 +591,23 @@ class ModeTracer:
             return None, "newton"
 
     def _subspace(self, xi, omega_p, x_p, cvec, accept, axis, space, gap):
-        """Rayleigh-Ritz corrector with the factorization in use (no new factorization).
+        """Rayleigh-Ritz corrector on the mode's path basis, with the factorization in use.
 
-        The search space V starts as the prediction x_p and the eigenvectors
-        ``space`` of the preceding points (orthonormalized, dependent ones
-        dropped). On it the complex-symmetric projection of the family,
-        ``z^2 V^T M V + i z xi V^T C V - V^T K V``, is solved exactly (a 2q x 2q
-        companion pencil); its eigenvalue nearest the predicted omega gives the
-        Ritz pair ``(z, V y)``, for which ``x^T P(z) x = 0`` (z is its Rayleigh
-        root, as in Newton). Until that pair reaches the backward error, V is
-        expanded by ``P(sigma)^-1 r`` (r its residual, sigma the shift of the
-        factorization in use, at an earlier point): residual inverse iteration
-        accelerated by the subspace, so that eigenvalues near sigma that pull a
-        plain iteration away are resolved in V instead. It stops after
-        ``subspace_max`` expansions, or when an expansion reduces the backward
-        error by less than ``subspace_rate`` (the factorization has gone stale).
-        A pair farther than ``gap / 2`` from the prediction (``gap``: the
-        distance from the preceding point to its estimated neighbour) is
+        On the path basis V (:class:`_PathBasis`; restarted from the eigenvectors
+        ``space`` of the preceding points when it is empty or full) the
+        projection of the family, ``z^2 V^T M V + i z xi V^T C V - V^T K V``, is
+        solved for the pair nearest the prediction (:meth:`_PathBasis.ritz`,
+        started from omega_p and the coefficients of x_p); it gives the Ritz pair
+        ``(z, V y)``, for which ``x^T P(z) x = 0`` (z is its Rayleigh root, as in
+        Newton). Until that pair reaches the backward error, V is expanded by
+        ``P(sigma)^-1 r`` (r its residual, sigma the shift of the factorization in
+        use, at an earlier point): residual inverse iteration accelerated by the
+        subspace, so that eigenvalues near sigma that pull a plain iteration away
+        are resolved in V instead. The expansions stay in V for the later steps.
+        It stops after ``subspace_max`` expansions, or when an expansion reduces
+        the backward error by less than ``subspace_rate`` (the factorization has
+        gone stale). A pair farther than ``gap / 2`` from the prediction (``gap``:
+        the distance from the preceding point to its estimated neighbour) is
         never taken.
 
         Returns
@@ -548,41 +615,22 @@ class ModeTracer:
         (point, best): the converged pair if it passes ``accept`` (else None), and
         the accepted pair of least backward error seen (None if none).
         """
-        fam, cfg = self.fam, self.cfg
-        basis = _Basis(fam, 1 + len(space) + cfg.subspace_max, axis)
-        for v in (x_p, *space):
-            basis.add(v)
+        fam, cfg, basis = self.fam, self.cfg, self._basis
+        if basis.q == 0 or basis.full:
+            basis.restart(space)
+        y = basis.coefficients(x_p)
+        z = omega_p
         best, prev = None, None
         for it in range(cfg.subspace_max + 1):
-            basis.update()
-            q = basis.q
-            Mp, Cp, Kp = basis.P[:, :q, :q]
-            # z^2 Mp + i z xi Cp - Kp: the 2q x 2q companion pencil, QZ (LAPACK ggev)
-            A = np.zeros((2 * q, 2 * q), complex)
-            B = np.zeros((2 * q, 2 * q), complex)
-            A[:q, q:] = B[:q, :q] = np.eye(q)
-            A[q:, :q], A[q:, q:], B[q:, q:] = Kp, (-1j * xi) * Cp, Mp
-            alpha, beta, _, Y, _, info = _ggev(A, B, compute_vl=0, compute_vr=1,
-                                               overwrite_a=1, overwrite_b=1)
-            if info != 0:
-                break
-            ok = beta != 0
-            z = np.full(2 * q, np.inf, complex)
-            z[ok] = alpha[ok] / beta[ok]
-            ok &= np.isfinite(z)
-            if axis:  # the real projection's eigenvalues on the imaginary axis
-                ok &= np.abs(z.real) <= 1e-8 * np.abs(z)
-            if not ok.any():
-                break
-            j = int(np.flatnonzero(ok)[np.argmin(np.abs(z[ok] - omega_p))])
-            U = basis.W[:, :, :q] @ Y[:q, j]  # the Ritz vector u and M u, C u, K u
+            z, y = basis.ritz(xi, z, y, axis)
+            U = basis.combine(y)  # the Ritz vector u and M u, C u, K u
             d = fam.sums(np.dot(cvec, U[0]))[0]
             if d == 0 or not np.isfinite(d):
                 break
             U = U / d
             if axis:
                 U = U.real.astype(complex)
-            cur = self._pair(xi, U[0], U[1:], z[j], axis)
+            cur = self._pair(xi, U[0], U[1:], z, axis)
             if not np.isfinite(cur.eta):
                 break
             # the identity of the pair: as for Newton, whose basin it is, the step
@@ -596,8 +644,14 @@ class ModeTracer:
             if it == cfg.subspace_max or (prev is not None and cur.eta > cfg.subspace_rate * prev):
                 break
             prev = cur.eta
-            if not basis.add(fam.solve(cur.residual)):
+            t = fam.solve(cur.residual)
+            if basis.full:  # start again from the preceding points and this pair
+                basis.restart((*space, cur.x))
+                y, z = basis.coefficients(cur.x), cur.omega
+            added = basis.add(t)
+            if not added:
                 break
+            y = np.concatenate([y, np.zeros(added)])
         return None, best
 
     def _factor(self, omega, xi):
@@ -1096,6 +1150,9 @@ class ModeTracer:
                       partner=np.full(n_xi, nan), partner_eta=np.full(n_xi, np.nan))
         steps0, fall0, folds0 = self.steps, self.fallbacks, self.folds
         self.fam.select("main")
+        # one path basis per traced mode, for the mode and its partner branch
+        self._basis = None if self.fam.kind == "dense" else \
+            _PathBasis(self.fam, self.cfg.basis_max)
         main = _Walker("complex", +1, self._start(omega0, np.asarray(x0, complex)))
         partner = None
         going = {"branch": True, "partner": True}
