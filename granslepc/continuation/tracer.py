@@ -19,7 +19,11 @@ Corrector
     makes the iteration locally cubic. While the last factorization still
     contracts the backward error by at least ``reuse_rate`` per iteration it is
     reused (residual inverse iteration, ``x <- x - P(sigma)^-1 P(w) x``) instead
-    of factorizing again.
+    of factorizing again. On the sparse path a subspace corrector comes first
+    (``ModeTracer._subspace``): Rayleigh-Ritz on a real basis of the mode's path
+    that grows with every Newton eigenvector and every expansion
+    (:class:`_PathBasis`), expanded with the factorization in use; Newton takes
+    over when it stalls.
 Step acceptance
     A step is accepted when (1) the corrector reaches the backward error
     ``eta_target`` within ``max_newton`` iterations, every iteration with a new
