@@ -438,7 +438,8 @@ class _PathBasis:
         ``y <- Pp(z)^-1 Pp'(z) y`` with ``Pp(z) = z^2 Mp + i z xi Cp - Kp``, then z
         the root nearest z of ``y^T Pp(z) y = 0``: inverse iteration with the
         Rayleigh shift, locally cubic for a complex-symmetric family. Up to 8
-        iterations, until z moves by less than ``1e-10 |z|``. On the axis
+        iterations, until z moves by less than ``1e-8 |z|`` (the next move would be
+        below roundoff). On the axis
         (``axis``) in real arithmetic with ``z = -i s``. The pair is checked by
         the caller, with the full residual.
         """
@@ -462,7 +463,7 @@ class _PathBasis:
                 w = 1j * w.imag
             moved = abs(w - z)
             z = w
-            if moved <= 1e-10 * abs(z):
+            if moved <= 1e-8 * abs(z):
                 break
         return z, y
 
