@@ -56,8 +56,12 @@ def test_parallel_undamped_modes_and_overdamped_window(shipped, comm):
     p = shipped.problem(14, "stick")
     fu = p.frequency_unit
     w0 = shipped.undamped(14, "stick")
-    omega0, X = undamped_modes(p, nev=6, target=w0[40] * fu)
-    ref = np.sort(w0[np.argsort(np.abs(w0 - w0[40]), kind="stable")[:6]])
+    # the target just off the undamped frequency w0[40]: exactly on it, K - target^2 M is
+    # singular to roundoff and whether the factorization meets a zero pivot depends on
+    # the machine's rounding (then the solver refuses the target, as it must)
+    target = w0[40] * (1 + 1e-7)
+    omega0, X = undamped_modes(p, nev=6, target=target * fu)
+    ref = np.sort(w0[np.argsort(np.abs(w0 - target), kind="stable")[:6]])
     np.testing.assert_allclose(omega0 / fu, ref, rtol=1e-10)
     est = damped_estimate(p, X)  # undamped problem: the estimate is omega_0 itself
     np.testing.assert_allclose(est, omega0, rtol=1e-10)
