@@ -76,7 +76,6 @@ Exceptional points
 
 from __future__ import annotations
 
-import cmath
 import logging
 import math
 import warnings
@@ -87,6 +86,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .._numba import ensure_cache
+from .._roots import rayleigh_root
 from ..errors import ContinuationWarning, ConvergenceError, InputError
 from .operators import OPTIONS_PREFIX, SolveFailure
 
@@ -458,7 +458,8 @@ class _PathBasis:
             if info != 0 or not np.all(np.isfinite(v)):
                 break  # z is an eigenvalue of the projection to roundoff: y is its vector
             y = v / np.linalg.norm(v)
-            w = _rayleigh(y @ Mp @ y, y @ Cp @ y, y @ Kp @ y, xi, z)
+            w = rayleigh_root(complex(y @ Mp @ y), complex(xi * (y @ Cp @ y)),
+                              complex(y @ Kp @ y), complex(z))
             if axis:
                 w = 1j * w.imag
             moved = abs(w - z)
@@ -510,7 +511,7 @@ class ModeTracer:
         x, A = x / nx, A / nx
         m, c, k = complex(s[0]) / xx, complex(s[1]) / xx, complex(s[2]) / xx
         hm, hc = s[3].real / xx, s[4].real / xx
-        w = complex(guess) if fixed else _rayleigh(m, c, k, xi, guess)
+        w = complex(guess) if fixed else rayleigh_root(m, xi * c, k, complex(guess))
         if axis:
             w = 1j * w.imag
         r, rr = _residual(A, w * w, 1j * w * xi)
@@ -1282,22 +1283,3 @@ def _nearest_ritz(Mp, Cp, Kp, xi, w):  # pragma: no cover (compiled)
         return False, 0j, y, 0j, 0j
     return True, z[best], y, y @ (Mp @ y), y @ (Cp @ y)
 
-
-def _rayleigh(m, c, k, xi, guess) -> complex:
-    """Root nearest ``guess`` of ``m z^2 + i xi c z - k = 0`` (guess if m vanishes).
-
-    The root of larger modulus comes from the sign that does not cancel, the other
-    from the product of the roots, ``-k / m``: the slow overdamped root is tiny
-    beside ``xi c / m`` and the textbook formula would lose its digits.
-    """
-    m, c, k, guess = complex(m), complex(c), complex(k), complex(guess)
-    scale = abs(m) * abs(guess) ** 2 + abs(xi * c) * abs(guess) + abs(k)
-    if scale == 0 or abs(m) * abs(guess) ** 2 <= 1e-8 * scale:
-        return guess
-    b = 1j * xi * c
-    disc = cmath.sqrt(b * b + 4 * m * k)
-    q = -0.5 * (b + disc if abs(b + disc) >= abs(b - disc) else b - disc)
-    if q == 0:
-        return guess
-    r1, r2 = q / m, -k / q
-    return r1 if abs(r1 - guess) <= abs(r2 - guess) else r2

@@ -47,6 +47,7 @@ from scipy.linalg import cython_lapack, lapack
 
 from .._mpi import on_root
 from .._numba import ensure_cache
+from .._roots import rayleigh_root
 from .requests import All, NearTarget, Pairs, Window
 from .strategy import ModeSolver
 
@@ -225,9 +226,8 @@ def _rayleigh_roots(omega, X, M, B, K):
     while at a defective eigenvalue (a double zero, an exceptional point) the two
     computed values are about sqrt(eps) apart and their vectors do not pin them, so
     the root is no better there. Three sparse products for all pairs, on rank 0, so
-    the result does not depend on the number of ranks. The root is chosen by the
-    cancellation-free formula of the continuation's scalar
-    ``granslepc.continuation.tracer._rayleigh``, compiled here for all pairs at once.
+    the result does not depend on the number of ranks. The root is
+    :func:`granslepc._roots.rayleigh_root`, for all pairs in one compiled pass.
     """
     X = np.ascontiguousarray(X, dtype=complex)
     n, k = X.shape
@@ -262,13 +262,7 @@ def _rayleigh_kernel(X, MX, BX, KX, omega, z, keep):  # pragma: no cover (compil
             c[j] += x * KX[i, j]
     for j in range(k):
         w = omega[j]
-        ib = 1j * b[j]
-        disc = np.sqrt(ib * ib + 4 * m[j] * c[j])
-        q = -0.5 * (ib + disc if abs(ib + disc) >= abs(ib - disc) else ib - disc)
-        zj = w
-        if q != 0 and m[j] != 0:
-            r1, r2 = q / m[j], -c[j] / q
-            zj = r1 if abs(r1 - w) <= abs(r2 - w) else r2
+        zj = rayleigh_root(m[j], b[j], c[j], w)
         z[j] = zj
         scale = abs(m[j]) * abs(w) ** 2 + abs(b[j] * w) + abs(c[j])
         # x^T M x ~ 0: no root to take; a move above 1e-10 |w|: a defective eigenvalue

@@ -19,6 +19,7 @@ from mpi4py import MPI
 
 from .._mpi import release
 from .._petsc import PETSc
+from .._roots import rayleigh_root
 from ._slepc import DEFAULT_LU
 
 __all__ = ["backward_errors", "pair_errors", "refine_pairs", "local_dense"]
@@ -92,11 +93,8 @@ def _rayleigh(problem, w, x_local, mpi):
     m, b, k = (complex(mpi.allreduce(np.sum(x_local * _apply(A, X)[:, 0]))) for A in
                (problem.M, problem.B, problem.K))
     X.destroy()
-    scale = abs(m) * abs(w) ** 2 + abs(b) * abs(w) + abs(k)
-    if abs(m) * abs(w) ** 2 <= 1e-8 * scale:  # x^T M x ~ 0: keep w (inverse iteration only)
-        return w
-    roots = np.roots([m, 1j * b, -k])
-    return complex(roots[np.argmin(np.abs(roots - w))])
+    # x^T M x ~ 0: w is kept (inverse iteration only)
+    return complex(rayleigh_root(m, b, k, complex(w)))
 
 
 def refine_pairs(problem, omega, X_local, *, target, max_it=6, which=None, rtol=None,

@@ -1,0 +1,48 @@
+"""The Rayleigh root of a complex-symmetric quadratic eigenproblem, without cancellation.
+
+For a vector x of ``P(z) = z^2 M + i z B - K`` (M, B, K symmetric, P complex
+symmetric) the Rayleigh functional is the root z of ``x^T P(z) x = 0``, the
+scalar quadratic ``m z^2 + i b z - k = 0`` with ``m = x^T M x``, ``b = x^T B x``,
+``k = x^T K x``. Its root nearest an estimate of the eigenvalue has the
+eigenvector's error squared (the left eigenvector is x itself), which is why
+the dense solver, the refinement and the continuation all take it.
+
+:func:`rayleigh_root` is compiled, so that compiled kernels call it too.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from ._numba import ensure_cache
+
+ensure_cache(__file__)  # a writable numba cache for the cache=True kernel below
+
+__all__ = ["rayleigh_root"]
+
+
+@nb.njit(cache=True)
+def rayleigh_root(m, b, k, guess):  # pragma: no cover (compiled)
+    """Root nearest ``guess`` of ``m z^2 + i b z - k = 0``; ``guess`` if there is none.
+
+    The root of larger modulus comes from the sign that does not cancel, the
+    other from the product of the roots, ``-k / m``: a slow overdamped root is
+    tiny beside ``b / m`` and the textbook formula would lose its digits. Where
+    the quadratic term is negligible at the guess (``|m| |guess|^2 <= 1e-8`` of
+    the sum of the three terms' moduli) there is no root to take and ``guess``
+    is returned; so it is when every coefficient vanishes.
+
+    Parameters are complex scalars (pass ``complex(...)``: one compiled signature).
+    """
+    am = abs(m) * abs(guess) ** 2
+    scale = am + abs(b) * abs(guess) + abs(k)
+    if scale == 0 or am <= 1e-8 * scale:
+        return guess
+    ib = 1j * b
+    disc = np.sqrt(ib * ib + 4 * m * k)
+    q = -0.5 * (ib + disc if abs(ib + disc) >= abs(ib - disc) else ib - disc)
+    if q == 0:
+        return guess
+    r1, r2 = q / m, -k / q
+    return r1 if abs(r1 - guess) <= abs(r2 - guess) else r2
