@@ -178,7 +178,7 @@ def finalize(problem, pairs, request, *, tol, vectors=True, on_inaccurate="raise
         provenance = {**(provenance or {}), "backward_error": NOT_COMPUTED}
     else:
         omega, X, eta, kappa = refine_pairs(problem, omega, X[:, idx], target=target_eta,
-                                            rtol=tol)
+                                            rtol=tol, keep_side=half and pairs.complete)
     # a NaN backward error (a pair whose residual could not be formed) is a miss, not a pass;
     # eigenvalues alone (X None) have none to check
     bad = np.zeros(len(omega), bool) if X is None else ~(eta <= target_eta)

@@ -21,6 +21,7 @@ from .._mpi import release
 from .._petsc import PETSc
 from .._roots import rayleigh_root
 from ._slepc import DEFAULT_LU
+from .modeset import AXIS_TOL
 
 __all__ = ["backward_errors", "pair_errors", "refine_pairs", "local_dense"]
 
@@ -98,7 +99,7 @@ def _rayleigh(problem, w, x_local, mpi):
 
 
 def refine_pairs(problem, omega, X_local, *, target, max_it=6, which=None, rtol=None,
-                 options_prefix="gs_modes_refine_"):
+                 options_prefix="gs_modes_refine_", keep_side=False):
     """Newton-type refinement of inaccurate pairs.
 
     Refined are the pairs whose backward error exceeds ``target`` or whose
@@ -109,6 +110,15 @@ def refine_pairs(problem, omega, X_local, *, target, max_it=6, which=None, rtol=
     then one step of nonlinear inverse iteration ``x <- P(w)^-1 P'(w) x`` with an
     LU of P(w) (MUMPS, which pivots). Locally cubic for simple eigenvalues. The
     KSP takes the options prefix ``options_prefix`` (``-gs_modes_refine_pc_type``...).
+
+    ``keep_side``: no pair is moved across the imaginary-axis test ``|Re w| <=
+    AXIS_TOL |w|``. For a complete set (every eigenvalue once, both halves, as
+    LAPACK gives them, axis eigenvalues exactly on it) the fold has decided which
+    pairs stand for two eigenvalues (off the axis, with their mirror image) and
+    which for one; at an exceptional point, where the computed pair lies sqrt(eps)
+    apart off the axis, a Rayleigh iterate can land on it and the set would lose
+    an eigenvalue. Without it (a Krylov solver's pairs, where an axis eigenvalue
+    can come slightly off the axis) a refinement may put a pair on the axis.
 
     Returns
     -------
@@ -142,20 +152,29 @@ def refine_pairs(problem, omega, X_local, *, target, max_it=6, which=None, rtol=
     ksp.setFromOptions()
     try:
         for j in todo:
-            _refine_one(problem, ksp, j, omega, X_local, eta, kappa, max_it, good, mpi)
+            _refine_one(problem, ksp, j, omega, X_local, eta, kappa, max_it, good, mpi,
+                        keep_side)
     finally:
         release(ksp.destroy)
     return omega, X_local, eta, kappa
 
 
-def _refine_one(problem, ksp, j, omega, X_local, eta, kappa, max_it, good, mpi):
-    """Refine pair j in place (the best iterate is kept). Collective."""
+def _on_axis(w) -> bool:
+    return abs(w.real) <= AXIS_TOL * abs(w)
+
+
+def _refine_one(problem, ksp, j, omega, X_local, eta, kappa, max_it, good, mpi, keep_side):
+    """Refine pair j in place (the best iterate is kept). Collective.
+
+    With ``keep_side`` only iterates on the pair's side of the axis test count.
+    """
     w, x = omega[j], X_local[:, j].copy()
+    axis = _on_axis(w)
     best = (eta[j], w, x.copy(), kappa[j])
     for _ in range(max_it):
         w = _rayleigh(problem, w, x, mpi)
         e, k = (v[0] for v in pair_errors(problem, np.array([w]), x[:, None]))
-        if e < best[0]:
+        if e < best[0] and (not keep_side or _on_axis(w) == axis):
             best = (e, w, x.copy(), k)
         if good(e, k):
             break

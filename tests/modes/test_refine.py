@@ -50,3 +50,23 @@ def test_refinement_reaches_the_accepted_error():
     w2, X2, eta, _ = refine_pairs(p, w, X.astype(complex), target=target)
     assert eta.max() <= target
     np.testing.assert_allclose(w2, [exact(i) for i in j], rtol=1e-12)
+
+
+def test_refinement_keeps_the_side_of_the_axis_when_asked():
+    """At an exceptional point (mode 1 critically damped: b = 2 sqrt(k), the double root
+    -2i) a pair given slightly off the axis is refined onto the axis, where its Rayleigh
+    root lies, unless keep_side is set (a complete set: the fold counted it as a mirror
+    pair, and on the axis it would stand for one eigenvalue): then it is kept as given."""
+    from granslepc.modes.modeset import AXIS_TOL
+
+    k = np.array([1.0, 4.0, 9.0])
+    b = np.array([0.5, 4.0, 1.0])
+    p = QuadraticEigenproblem.from_matrices(sp.eye(3), sp.diags(b).tocsr(),
+                                            sp.diags(k).tocsr())
+    x = np.eye(3)[:, [1]].astype(complex)
+    w = np.array([1e-6 - 2j])  # off the axis by 5e-7 relative
+    moved, _, eta, _ = refine_pairs(p, w, x, target=1e-20)
+    assert abs(moved[0].real) <= AXIS_TOL * abs(moved[0])
+    assert abs(moved[0] + 2j) <= 4 * np.finfo(float).eps * 2
+    kept, _, eta_kept, _ = refine_pairs(p, w, x, target=1e-20, keep_side=True)
+    assert kept[0] == w[0] and eta_kept[0] > eta[0]
