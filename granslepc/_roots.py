@@ -7,7 +7,8 @@ scalar quadratic ``m z^2 + i b z - k = 0`` with ``m = x^T M x``, ``b = x^T B x``
 eigenvector's error squared (the left eigenvector is x itself), which is why
 the dense solver, the refinement and the continuation all take it.
 
-:func:`rayleigh_root` is compiled, so that compiled kernels call it too.
+:func:`rayleigh_root` is compiled; call it from Python, or from kernels of this file
+only: numba's cache of a kernel in another file would not notice a change here.
 """
 
 from __future__ import annotations
@@ -31,7 +32,8 @@ def rayleigh_root(m, b, k, guess):  # pragma: no cover (compiled)
     tiny beside ``b / m`` and the textbook formula would lose its digits. Where
     the quadratic term is negligible at the guess (``|m| |guess|^2 <= 1e-8`` of
     the sum of the three terms' moduli) there is no root to take and ``guess``
-    is returned; so it is when every coefficient vanishes.
+    is returned; so it is when every coefficient vanishes, and for ``b = k = 0``
+    (a double root at 0, which ``np.roots`` would give).
 
     Parameters are complex scalars (pass ``complex(...)``: one compiled signature).
     """

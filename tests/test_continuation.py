@@ -320,21 +320,28 @@ def test_near_crossing_without_swap(method):
             assert np.isnan(tr.xi_c[col])
 
 
-@pytest.mark.parametrize("basis_max", [128, 6])
+@pytest.mark.parametrize("basis_max", [128, 16])
 def test_sparse_path_equals_dense(monkeypatch, basis_max):
     """The sparse path (MUMPS, the subspace corrector on each mode's path basis) traces
     the same branches as the dense path (LAPACK, Newton alone), contact damping, N = 14,
-    four modes through xi_c. With a path basis of 6 vectors it restarts all along the
-    paths, and still agrees."""
+    four modes through xi_c, and the corrector's pairs are most of them. With a path
+    basis of 16 vectors it restarts all along the paths, and still agrees."""
     from granslepc.continuation import trace as trace_module
-    from granslepc.continuation.tracer import TraceSettings, _PathBasis
+    from granslepc.continuation.tracer import ModeTracer, TraceSettings, _PathBasis
 
     monkeypatch.setattr(trace_module, "TraceSettings",
                         functools.partial(TraceSettings, basis_max=basis_max))
-    restarts = []
-    restart = _PathBasis.restart
+    restarts, taken = [], []
+    restart, subspace = _PathBasis.restart, ModeTracer._subspace
     monkeypatch.setattr(_PathBasis, "restart",
                         lambda self, vectors: restarts.append(1) or restart(self, vectors))
+
+    def counted(self, *args):
+        done, best = subspace(self, *args)
+        taken.append(done is not None)
+        return done, best
+
+    monkeypatch.setattr(ModeTracer, "_subspace", counted)
     model = _model(14, "slip", "contact")
     w0, _ = _undamped(14, "slip")
     starts = w0[[5, 20, 30, 41]]
@@ -351,7 +358,9 @@ def test_sparse_path_equals_dense(monkeypatch, basis_max):
     np.testing.assert_allclose(sparse.xi_c, dense.xi_c, rtol=1e-10)
     assert sparse.backward_error.max() <= 1e-12
     # the small basis restarted many times; the default one never filled up (n = 42)
-    assert (len(restarts) > 20) if basis_max == 6 else not restarts
+    assert (len(restarts) > 20) if basis_max == 16 else not restarts
+    assert sum(taken) > 0.5 * len(taken) > 0  # the corrector, not Newton, made most steps
+    assert sum(taken) > 0.5 * sparse.work["steps"].sum()
 
 
 # ------------------------------------------------------------------ the result

@@ -1,9 +1,9 @@
 """The continuation's linear algebra (SparseFamily, DenseFamily) against plain scipy.
 
-Both families must give the products M X, C X, K X (one vector or a block, the same
-numbers either way), and solves with their factorization of P(omega, xi) = omega^2 M
-+ i omega xi C - K, that a dense scipy computation gives: products to the rounding
-bound of a dot product, solves to the backward error of an LU with partial pivoting.
+Both families must give the products M x, C x, K x, and solves with their
+factorization of P(omega, xi) = omega^2 M + i omega xi C - K, that a dense scipy
+computation gives: products to the rounding bound of a dot product, solves to the
+backward error of an LU with partial pivoting.
 """
 
 import numpy as np
@@ -44,21 +44,12 @@ def test_products_and_solves_match_scipy(which):
     fam = dict(zip(("sparse", "dense"), _families(M, C, K), strict=True))[which]
     rng = np.random.default_rng(7)
     X = rng.standard_normal((n, 5)) + 1j * rng.standard_normal((n, 5))
-    block = fam.apply_block(X)
-    for A, Y in zip((M, C, K), block, strict=True):
-        exact = A @ X
-        # a dot product of m terms is exact to m eps times the sum of |terms| (complex: 2x)
-        m = np.diff(A.tocsr().indptr).max()
-        bound = 2 * m * EPS * (abs(A) @ np.abs(X))
-        assert np.all(np.abs(Y - exact) <= bound + 1e-300)
-    for j in range(X.shape[1]):  # one vector at a time: the block's columns
+    for j in range(X.shape[1]):
         x = X[:, j]
         single = fam.apply(x)
         mc = fam.apply_mc(x)
         assert np.shape(single) == (3, n) and np.shape(mc) == (2, n)
-        one = fam.apply_block(X[:, j:j + 1])  # a block of one column
-        for i in range(3):
-            np.testing.assert_allclose(one[i][:, 0], single[i], rtol=4 * EPS, atol=1e-300)
+        # a dot product of m terms is exact to m eps times the sum of |terms| (complex: 2x)
         for i, A in enumerate((M, C, K)):
             bound = 2 * np.diff(A.tocsr().indptr).max() * EPS * (abs(A) @ np.abs(x))
             assert np.all(np.abs(single[i] - A @ x) <= bound + 1e-300)
@@ -97,7 +88,8 @@ def test_dense_compiled_krylov_equals_the_generic_loop():
     """DenseFamily.deflated_krylov (compiled) gives the Krylov space of the tracer's loop.
 
     Both run the same steps in different summation orders: they agree to rounding
-    amplified by the condition number of P(sigma), ``64 n eps cond(P)``.
+    amplified by the condition number of P(sigma), ``64 n eps cond(P)``. Also with one
+    vector (k = 1).
     """
     from granslepc.continuation.tracer import ModeTracer, TraceSettings
 
@@ -128,3 +120,41 @@ def test_dense_compiled_krylov_equals_the_generic_loop():
     # orthonormal, and deflated: no component along x in the P'(w)-weighted sense
     np.testing.assert_allclose(V1.conj().T @ V1, np.eye(4), atol=tol)
     assert np.max(np.abs(qx @ V1)) <= tol
+    solves = fam.solves
+    (V0, P0), (V1, P1) = (f(u, x, qx, px, coef, 1) for f in
+                          (tracer._krylov, fam.deflated_krylov))
+    assert fam.solves == solves + 2 and V1.shape == V0.shape == (n, 1)
+    assert np.max(np.abs(V1 - V0)) <= tol
+    assert np.max(np.abs(P1 - P0)) <= tol * np.max(np.abs(P0))
+
+
+def test_krylov_stops_on_an_invariant_space():
+    """Decoupled modes (diagonal M, C, K), the start vector in the span of two of them:
+    the third Krylov vector has nothing new, and both the compiled and the generic loop
+    stop there with the same two vectors (one solve each for the third attempt)."""
+    from granslepc.continuation.tracer import ModeTracer, TraceSettings
+
+    n = 6
+    lam = np.array([1.0, 2.0, 3.5, 5.0, 7.0, 9.0])
+    c = np.array([0.2, 0.3, 0.1, 0.4, 0.5, 0.6])
+    M, C, K = np.eye(n), np.diag(c), np.diag(lam)
+    fam = DenseFamily(M, C, K, norms=(1.0, 0.6, 9.0), frequency_unit=1.0)
+    tracer = ModeTracer(fam, TraceSettings(eta_target=1e-12, krylov=4))
+    xi = 0.3
+    w = complex(-0.5j * xi * c[2] + np.sqrt(lam[2] - (xi * c[2] / 2) ** 2))  # mode 2's root
+    x = np.eye(n)[2].astype(complex)
+    Mx, Cx = M @ x, C @ x
+    sigma = 1.1 * w
+    fam.factor(sigma, xi)
+    pp = 2 * w * Mx + 1j * xi * Cx
+    qx = pp / (x @ pp)
+    coef = np.array([2 * sigma, 1j * xi])
+    px = coef @ np.array([Mx, Cx])
+    u = (np.eye(n)[0] + np.eye(n)[1]).astype(complex)
+    for krylov in (tracer._krylov, fam.deflated_krylov):
+        solves = fam.solves
+        V, P = krylov(u, x, qx, px, coef, 4)
+        assert V.shape == (n, 2) and P.shape == (3, 2, 2)
+        assert fam.solves == solves + 3
+        assert np.max(np.abs(V[2:])) <= 16 * EPS  # in span(e0, e1)
+        np.testing.assert_allclose(V.conj().T @ V, np.eye(2), atol=16 * EPS)

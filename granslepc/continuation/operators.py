@@ -92,38 +92,16 @@ def _three_products(indptr, indices, m, c, k, x, mx, cx, kx):  # pragma: no cove
 
 
 @nb.njit(cache=True)
-def _three_block_products(indptr, indices, m, c, k, X, out):  # pragma: no cover (compiled)
-    """``out[0] = M X, out[1] = C X, out[2] = K X`` for a block X (n, q): one pass."""
-    q = X.shape[1]
-    sm = np.empty(q, np.complex128)
-    sc = np.empty(q, np.complex128)
-    sk = np.empty(q, np.complex128)
-    for i in range(indptr.shape[0] - 1):
-        sm[:] = 0
-        sc[:] = 0
-        sk[:] = 0
-        for p in range(indptr[i], indptr[i + 1]):
-            j = indices[p]
-            mp, cp, kp = m[p], c[p], k[p]
-            for col in range(q):
-                xj = X[j, col]
-                sm[col] += mp * xj
-                sc[col] += cp * xj
-                sk[col] += kp * xj
-        for col in range(q):
-            out[0, i, col] = sm[col]
-            out[1, i, col] = sc[col]
-            out[2, i, col] = sk[col]
-
-
-@nb.njit(cache=True)
 def _dense_p(M, C, K, a, b):  # pragma: no cover (compiled)
-    """``a M + b C - K`` (complex, Fortran order for LAPACK) from real dense M, C, K."""
+    """``a M + b C - K`` (complex, Fortran order for LAPACK) from real symmetric M, C, K.
+
+    Column j is written from row j of M, C, K (equal by symmetry): both contiguous.
+    """
     n = M.shape[0]
     P = np.empty((n, n), np.complex128).T  # a Fortran-ordered view
     for j in range(n):
         for i in range(n):
-            P[i, j] = a * M[i, j] + b * C[i, j] - K[i, j]
+            P[i, j] = a * M[j, i] + b * C[j, i] - K[j, i]
     return P
 
 
@@ -179,13 +157,14 @@ def _deflated_krylov(lu, piv, stack, u, x, qx, px, c0, c1, W, P):  # pragma: no 
     q = k
     used = 0
     for j in range(k):
-        a = np.sum(qx * u)
+        qu = np.sum(qx * u)
         # the products of u = V[j - 1] go to its row (kept for the projection);
         # before the first vector they are scratch in the last row
         row = j - 1 if j else k - 1
         _stack_products(stack, u, W, row)
-        v = _lu_solve(lu, piv, c0 * W[1, row] + c1 * W[2, row] - a * px)
+        v = _lu_solve(lu, piv, c0 * W[1, row] + c1 * W[2, row] - qu * px)
         used += 1
+        v0 = np.sqrt(np.vdot(v, v).real)
         v = v - np.sum(qx * v) * x
         if j:
             for _ in range(2):  # classical Gram-Schmidt, twice
@@ -195,17 +174,17 @@ def _deflated_krylov(lu, piv, stack, u, x, qx, px, c0, c1, W, P):  # pragma: no 
                 for i in range(j):
                     v = v - h[i] * W[0, i]
         nv = np.sqrt(np.vdot(v, v).real)
-        if not nv > 0:
+        if not nv > 1e-10 * v0:  # nothing new: the space is invariant (or v vanished)
             q = j
             break
         u = v / nv
         W[0, j] = u
     if q == k:
         _stack_products(stack, W[0, k - 1], W, k - 1)
-    for a in range(3):
+    for m in range(3):
         for i in range(q):
             for j in range(q):
-                P[a, i, j] = np.sum(W[0, i] * W[a + 1, j])
+                P[m, i, j] = np.sum(W[0, i] * W[m + 1, j])
     return q, used
 
 
@@ -249,13 +228,6 @@ class _Family:
     def shift(self):
         """The omega of the current slot's factorization (None before the first)."""
         return self._slot.shift
-
-    def apply_block(self, X):
-        """``(M X, C X, K X)`` for a block of vectors X (n_local, q), each (n_local, q)."""
-        out = np.empty((3, *X.shape), complex)
-        for j in range(X.shape[1]):
-            out[:, :, j] = self.apply(np.ascontiguousarray(X[:, j]))
-        return out[0], out[1], out[2]
 
     def sums(self, *values) -> np.ndarray:
         """Sum over ranks of several local partial sums at once (one allreduce)."""
@@ -335,18 +307,6 @@ class SparseFamily(_Family):
             A.mult(self._xv, y)
             out[i] = y.getArray()
         return out
-
-    def apply_block(self, X):
-        """``(M X, C X, K X)`` for a block X (n_local, q): one compiled pass on one process."""
-        if not self._serial:
-            return super().apply_block(X)
-        if X.shape[1] == 1:  # one vector: the vector kernel is faster
-            out = self.apply(X[:, 0])[:, :, None]
-            return out[0], out[1], out[2]
-        X = np.ascontiguousarray(X, dtype=complex)
-        out = np.empty((3, *X.shape), complex)
-        _three_block_products(self._ip64, self._ii64, *self._values, X, out)
-        return out[0], out[1], out[2]
 
     def apply_mc(self, x):
         """``[M x; C x]`` as one (2, n_local) array, local rows."""
@@ -525,12 +485,6 @@ class DenseFamily(_Family):
         """``[M x; C x]`` as one (2, n) array."""
         return self._products(2 * self.n, x).reshape(2, self.n)
 
-    def apply_block(self, X):
-        """``(M X, C X, K X)`` for a block X (n, q)."""
-        n = self.n
-        Y = self._products(3 * n, X)
-        return Y[:n], Y[n:2 * n], Y[2 * n:]
-
     def gather(self, x) -> np.ndarray:
         """The vector itself (one process holds all rows)."""
         return np.array(x)
@@ -541,7 +495,8 @@ class DenseFamily(_Family):
 
     def factor(self, omega, xi):
         """LU (LAPACK getrf) of ``P(omega, xi)``."""
-        P = _dense_p(self.Md, self.Cd, self.Kd, omega * omega, 1j * omega * xi)
+        P = _dense_p(self.Md, self.Cd, self.Kd, complex(omega * omega),
+                     complex(1j * omega * xi))
         lu, piv, info = _getrf(P, overwrite_a=True)
         # info > 0: an exactly zero pivot; info < 0 cannot happen (valid arguments)
         if info != 0 or not np.all(np.isfinite(lu)):
@@ -563,7 +518,8 @@ class DenseFamily(_Family):
         The same steps as the loop of ``ModeTracer._krylov``: ``k`` times
         ``v = P(sigma)^-1 (coef . [M u; C u] - (qx . u) px)`` with the last
         factorization, ``v <- v - (qx . v) x``, classical Gram-Schmidt twice
-        against the vectors so far, ``u = v / |v|``; it stops early if v vanishes.
+        against the vectors so far, ``u = v / |v|``; it stops early when less than
+        1e-10 of v is new (the space is invariant, or v vanished).
 
         Returns
         -------
@@ -580,7 +536,7 @@ class DenseFamily(_Family):
                                    np.asarray(px, complex), complex(coef[0]),
                                    complex(coef[1]), W, P)
         self.solves += used
-        return W[0, :q].T, P[:, :q, :q]
+        return W[0, :q].T, np.ascontiguousarray(P[:, :q, :q])
 
     def fold_solve(self, s, xi, cols, rows, corner, rhs, rhs_border):
         """Dense counterpart of :meth:`SparseFamily.fold_solve`."""

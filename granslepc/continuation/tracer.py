@@ -135,10 +135,11 @@ class TraceSettings:
         Krylov dimension (solves) of the neighbour estimate at every step.
     history : int
         Eigenvectors of the last points of a branch from which the path basis
-        of the subspace corrector starts again when it is full.
+        of the subspace corrector starts (again) when it is empty or full.
     basis_max : int
         Dimension of the path basis of a traced mode (its eigenvectors and the
-        corrector's expansions) at which it starts again.
+        corrector's expansions) at which it starts again; at least
+        ``2 (history + 1) + 2``, what a restart holds and one expansion.
     subspace_rate : float
         The subspace corrector goes on while each expansion reduces the
         backward error by at least this factor.
@@ -162,6 +163,12 @@ class TraceSettings:
     krylov: int = 3
     history: int = 5
     basis_max: int = 128
+
+    def __post_init__(self):
+        least = 2 * (self.history + 1) + 2
+        if self.basis_max < least:
+            raise ValueError(f"basis_max = {self.basis_max} is below 2 (history + 1) + 2 = "
+                             f"{least}: a restarted path basis would have no room to grow")
     subspace_rate: float = 0.5
     subspace_max: int = 10
     neighbour_every: int = 4
@@ -368,7 +375,8 @@ class _PathBasis:
     projections ``P = [V^T M V, V^T C V, V^T K V]`` (3, q, q) are real
     symmetric and an axis branch's Ritz pairs lie exactly on the axis.
     ``W[j] = [v_j, M v_j, C v_j, K v_j]`` (size, 4, n_local) keeps each vector
-    with its products.
+    with its products: ``32 size`` bytes per local row (4 KiB at the default
+    size 128, 4 GiB on a rank holding 1e6 rows).
     """
 
     def __init__(self, fam, size):
@@ -456,7 +464,7 @@ class _PathBasis:
                 _, _, v, info = _zgesv((z * z) * Mp + (1j * z * xi) * Cp - Kp,
                                        (2 * z) * (Mp @ y) + (1j * xi) * (Cp @ y))
             if info != 0 or not np.all(np.isfinite(v)):
-                break  # z is an eigenvalue of the projection to roundoff: y is its vector
+                break  # Pp(z) exactly singular: (z, y) as they are, the caller checks them
             y = v / np.linalg.norm(v)
             w = rayleigh_root(complex(y @ Mp @ y), complex(xi * (y @ Cp @ y)),
                               complex(y @ Kp @ y), complex(z))
@@ -539,13 +547,14 @@ class ModeTracer:
     def _correct(self, xi, omega, x, cvec, accept, axis=False, space=None, gap=None):
         """The pair at xi near the prediction (omega, x); (point, None) or (None, why).
 
-        With ``space`` (eigenvectors of the preceding points of the branch) and
-        ``gap`` (the distance to the estimated neighbour) the subspace corrector
-        (:meth:`_subspace`) is tried first with the factorization in use; if it
-        does not reach the backward error with
-        an accepted pair, Newton on the bordered system (a new factorization
-        at its first iteration) takes over from the best accepted pair it
-        found, or from the prediction.
+        With ``space`` (eigenvectors of the preceding points of the branch, from
+        which an empty or full path basis starts again) and ``gap`` (the distance
+        to the estimated neighbour) the subspace corrector (:meth:`_subspace`, on
+        the mode's path basis) is tried first with the factorization in use; if it
+        does not reach the backward error with an accepted pair, Newton on the
+        bordered system (a new factorization at its first iteration) takes over
+        from the best accepted pair it found, or from the prediction. A pair
+        Newton accepts goes into the path basis.
         """
         cfg, fam = self.cfg, self.fam
         best = None
@@ -653,7 +662,7 @@ class ModeTracer:
             t = fam.solve(cur.residual)
             if basis.full:  # start again from the preceding points and this pair
                 basis.restart((*space, cur.x))
-                y, z = basis.coefficients(cur.x), cur.omega
+                y, z, prev = basis.coefficients(cur.x), cur.omega, None
             added = basis.add(t)
             if not added:
                 break
@@ -816,8 +825,8 @@ class ModeTracer:
 
         ``k`` times ``v = P(sigma)^-1 (coef . [M u; C u] - (qx . u) px)`` with the
         factorization in use, ``v <- v - (qx . v) x``, classical Gram-Schmidt twice,
-        ``u = v / |v|``; it stops early if v vanishes. (``DenseFamily.deflated_krylov``
-        is the same loop compiled.)
+        ``u = v / |v|``; it stops early when less than 1e-10 of v is new.
+        (``DenseFamily.deflated_krylov`` is the same loop compiled.)
         """
         fam = self.fam
         W = np.empty((4, len(u), k), complex)  # the Krylov vectors V and M V, C V, K V
@@ -832,13 +841,14 @@ class ModeTracer:
                 A = fam.apply_mc(u)
             # P(sigma)^-1 P'(sigma) (u - a x), then its component along x removed
             v = fam.solve(coef @ A[:2] - a * px)
+            v0 = math.sqrt(_allsum(fam, np.vdot(v, v).real))
             v = v - fam.sums(np.dot(qx, v))[0] * x
             if j:
                 B = V[:, :j]
                 for _ in range(2):  # classical Gram-Schmidt, twice
                     v = v - B @ _allsum(fam, B.T @ v.conj()).conj()
             nv = math.sqrt(_allsum(fam, np.vdot(v, v).real))
-            if not nv > 0:
+            if not nv > 1e-10 * v0:  # nothing new: the space is invariant (or v vanished)
                 q = j
                 break
             u = V[:, j] = v / nv
@@ -896,7 +906,7 @@ class ModeTracer:
             lus = self.fam.factorizations
             # the subspace corrector where a factorization is worth saving, and only with
             # a neighbour estimate (the distance that guards the branch's identity)
-            subspace = self.fam.kind != "dense" and pt.nb is not None
+            subspace = self._basis is not None and pt.nb is not None
             new, why = self._correct(xi_new, omega_p, x_p, np.conj(pt.x), accept, axis,
                                      space=(pt.x, *pt.older) if subspace else None,
                                      gap=abs(pt.nb.omega - pt.omega) if subspace else None)

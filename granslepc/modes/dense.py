@@ -240,16 +240,23 @@ def _rayleigh_roots(omega, X, M, B, K):
             return d[:, None] * X
         return np.ascontiguousarray(A @ Xr).view(complex).reshape(n, k)
 
-    z = np.empty_like(omega)
-    keep = np.zeros(len(omega), dtype=np.bool_)
-    _rayleigh_kernel(X, product(M), product(B), product(K), np.asarray(omega, complex), z,
-                     keep)
-    return np.where(keep, z, omega)
+    MX, BX, KX = product(M), product(B), product(K)
+    omega = np.asarray(omega, complex)
+    m, b, c = _rayleigh_sums(X, MX, BX, KX)
+    # one call per pair from here, not from the compiled kernels: numba's cache of a
+    # kernel does not notice a change of a compiled function in another file
+    z = np.array([rayleigh_root(m[j], b[j], c[j], omega[j]) for j in range(k)], complex)
+    scale = np.abs(m) * np.abs(omega) ** 2 + np.abs(b * omega) + np.abs(c)
+    # x^T M x ~ 0: no root to take; a move above 1e-10 |w|: a defective eigenvalue
+    keep = np.isfinite(z) & np.isfinite(omega) & (np.abs(z - omega) <= 1e-10 * np.abs(omega)) \
+        & (np.abs(m) * np.abs(omega) ** 2 > 1e-8 * scale)
+    old, new = _residual_norms(MX, BX, KX, omega, z, keep)
+    return np.where(keep & (new < old), z, omega)
 
 
 @nb.njit(cache=True)
-def _rayleigh_kernel(X, MX, BX, KX, omega, z, keep):  # pragma: no cover (compiled)
-    """:func:`_rayleigh_roots` on the products (row-major (n, k)): z, and where to keep it."""
+def _rayleigh_sums(X, MX, BX, KX):  # pragma: no cover (compiled)
+    """``x^T M x, x^T B x, x^T K x`` of every column of X (products row-major (n, k))."""
     n, k = X.shape
     m = np.zeros(k, np.complex128)
     b = np.zeros(k, np.complex128)
@@ -260,15 +267,13 @@ def _rayleigh_kernel(X, MX, BX, KX, omega, z, keep):  # pragma: no cover (compil
             m[j] += x * MX[i, j]
             b[j] += x * BX[i, j]
             c[j] += x * KX[i, j]
-    for j in range(k):
-        w = omega[j]
-        zj = rayleigh_root(m[j], b[j], c[j], w)
-        z[j] = zj
-        scale = abs(m[j]) * abs(w) ** 2 + abs(b[j] * w) + abs(c[j])
-        # x^T M x ~ 0: no root to take; a move above 1e-10 |w|: a defective eigenvalue
-        keep[j] = np.isfinite(zj.real) and np.isfinite(zj.imag) and np.isfinite(w.real) \
-            and np.isfinite(w.imag) and abs(zj - w) <= 1e-10 * abs(w) \
-            and abs(m[j]) * abs(w) ** 2 > 1e-8 * scale
+    return m, b, c
+
+
+@nb.njit(cache=True)
+def _residual_norms(MX, BX, KX, omega, z, keep):  # pragma: no cover (compiled)
+    """``|P(omega_j) x_j|^2`` and ``|P(z_j) x_j|^2`` for the columns where ``keep``."""
+    n, k = MX.shape
     old = np.zeros(k)
     new = np.zeros(k)
     for i in range(n):
@@ -279,8 +284,7 @@ def _rayleigh_kernel(X, MX, BX, KX, omega, z, keep):  # pragma: no cover (compil
                 s = (zj * zj) * MX[i, j] + (1j * zj) * BX[i, j] - KX[i, j]
                 old[j] += r.real * r.real + r.imag * r.imag
                 new[j] += s.real * s.real + s.imag * s.imag
-    for j in range(k):
-        keep[j] = keep[j] and new[j] < old[j]
+    return old, new
 
 
 #: Damping ratio tau = ||B~|| / sqrt(||K~||) above which the small roots are solved again
