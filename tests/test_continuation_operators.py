@@ -158,3 +158,11 @@ def test_krylov_stops_on_an_invariant_space():
         assert fam.solves == solves + 3
         assert np.max(np.abs(V[2:])) <= 16 * EPS  # in span(e0, e1)
         np.testing.assert_allclose(V.conj().T @ V, np.eye(2), atol=16 * EPS)
+
+
+def test_a_path_basis_too_small_to_restart_in_is_refused():
+    from granslepc.continuation.tracer import TraceSettings
+
+    with pytest.raises(ValueError, match=r"basis_max = 13 is below 2 \(history \+ 1\) \+ 2 = 14"):
+        TraceSettings(eta_target=1e-12, history=5, basis_max=13)
+    assert TraceSettings(eta_target=1e-12, history=5, basis_max=14).basis_max == 14
