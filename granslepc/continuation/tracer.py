@@ -1055,7 +1055,13 @@ class ModeTracer:
                 return "identity"
             return None
 
-        new, why = self._correct(xi, omega_p, x_p, cvec, accept, axis)
+        # checked against a pair of its branch (a rung out along the expansion), the
+        # subspace corrector may take it with the factorization in use; the identity
+        # test is accept's (within a quarter of the branches' distance, MAC with ref)
+        use = self._basis is not None and ref is not None
+        new, why = self._correct(xi, omega_p, x_p, cvec, accept, axis,
+                                 space=(x_p, ref.x) if use else None,
+                                 gap=np.inf if use else None)
         if new is None and not required:
             return None
         if new is None:
