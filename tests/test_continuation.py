@@ -326,11 +326,8 @@ def test_sparse_path_equals_dense(monkeypatch, basis_max):
     the same branches as the dense path (LAPACK, Newton alone), contact damping, N = 14,
     four modes through xi_c, and the corrector's pairs are most of them. With a path
     basis of 16 vectors it restarts all along the paths, and still agrees."""
-    from granslepc.continuation import trace as trace_module
-    from granslepc.continuation.tracer import ModeTracer, TraceSettings, _PathBasis
+    from granslepc.continuation.tracer import ModeTracer, _PathBasis
 
-    monkeypatch.setattr(trace_module, "TraceSettings",
-                        functools.partial(TraceSettings, basis_max=basis_max))
     restarts, taken = [], []
     restart, subspace = _PathBasis.restart, ModeTracer._subspace
     monkeypatch.setattr(_PathBasis, "restart",
@@ -347,7 +344,8 @@ def test_sparse_path_equals_dense(monkeypatch, basis_max):
     starts = w0[[5, 20, 30, 41]]
     xi = np.linspace(0.0, 1.3 * 2 / starts[0], 40)
     dense = trace_modes(model, xi, start=starts, method="dense")
-    sparse = trace_modes(model, xi, start=starts, method="mumps")
+    sparse = trace_modes(model, xi, start=starts, method="mumps",
+                         settings={"basis_max": basis_max})
     assert np.all(np.isfinite(dense.xi_c))
     scale = np.abs(dense.omega_n0)[None, :]
     assert np.max(np.abs(sparse.omega - dense.omega) / scale) <= PATH_RTOL
@@ -361,6 +359,26 @@ def test_sparse_path_equals_dense(monkeypatch, basis_max):
     assert (len(restarts) > 20) if basis_max == 16 else not restarts
     assert sum(taken) > 0.5 * len(taken) > 0  # the corrector, not Newton, made most steps
     assert sum(taken) > 0.5 * sparse.work["steps"].sum()
+
+
+def test_smaller_steps_on_request_trace_the_same_branches():
+    """settings with smaller steps (the recipe of trace_modes' docstring) take more steps
+    and give the same trajectories on N = 14 (contact damping, two modes through xi_c)."""
+    model = _model(14, "slip", "contact")
+    w0, _ = _undamped(14, "slip")
+    xi = np.linspace(0.0, 1.3 * 2 / w0[10], 20)
+    default = trace_modes(model, xi, start=w0[[10, 30]], method="mumps")
+    strict = trace_modes(model, xi, start=w0[[10, 30]], method="mumps",
+                         settings={"predictor_tol": 1e-5, "gap_fraction": 0.1,
+                                   "neighbour_every": 1, "krylov": 6})
+    assert np.all(strict.work["steps"] > 2 * default.work["steps"])
+    scale = np.abs(default.omega_n0)[None, :]
+    assert np.max(np.abs(strict.omega - default.omega) / scale) <= PATH_RTOL
+    past = ~np.isnan(default.partner)
+    np.testing.assert_array_equal(past, ~np.isnan(strict.partner))
+    assert np.max(np.abs(strict.partner - default.partner)[past] /
+                  np.broadcast_to(scale, past.shape)[past]) <= PATH_RTOL
+    np.testing.assert_allclose(strict.xi_c, default.xi_c, rtol=1e-10)
 
 
 # ------------------------------------------------------------------ the result
@@ -406,6 +424,14 @@ def test_bad_input():
         trace_modes(model, good, start=[w0[3]], groups=5)
     with pytest.raises(InputError, match="LinearModel"):
         trace_modes(model.to_scipy(), good, start=[w0[3]])
+    for bad, what in (({"predictor": 1e-5}, "unknown continuation setting"),
+                      ({"eta_target": 1e-12}, "set by tol"),
+                      ({"krylov": 0}, "integer >= 1"), ({"krylov": 2.5}, "integer >= 1"),
+                      ({"krylov": True}, "integer >= 1"), ({"mac_min": 1.5}, r"in \(0, 1\)"),
+                      ({"gap_fraction": np.nan}, r"in \(0, 1\)"),
+                      ({"basis_max": 8}, "basis_max = 8 is below"), ([1e-5], "dict")):
+        with pytest.raises(InputError, match=what):
+            trace_modes(model, good, start=[w0[3]], settings=bad)
     # no damping pattern
     M, _, K = _chain()
     undamped = QuadraticEigenproblem.from_matrices(M, None, K)
@@ -450,16 +476,19 @@ def test_mpi_distributed_and_split_equal_serial(comm):
 
 @pytest.mark.mpi
 def test_mpi_arguments_must_agree(comm):
-    """A grid or start that differs between ranks is refused on every rank (serially, where
-    there is nothing to disagree with, the same call traces)."""
+    """A grid, start or settings that differ between ranks are refused on every rank
+    (serially, where there is nothing to disagree with, the same call traces)."""
     model, xi, starts = _mpi_case()
     for mine in ({"xi": xi * (1 + 1e-3 * comm.rank), "start": starts},
-                 {"xi": xi, "start": starts * (1 + 1e-3 * comm.rank)}):
+                 {"xi": xi, "start": starts * (1 + 1e-3 * comm.rank)},
+                 {"xi": xi, "start": starts, "settings": {"krylov": 3 + comm.rank}}):
         if comm.size == 1:
-            assert trace_modes(model, mine["xi"][:3], start=mine["start"]).n_modes == 2
+            assert trace_modes(model, mine["xi"][:3], start=mine["start"],
+                               settings=mine.get("settings")).n_modes == 2
         else:
             with pytest.raises(InputError, match="differ"):
-                trace_modes(model, mine["xi"], start=mine["start"])
+                trace_modes(model, mine["xi"], start=mine["start"],
+                            settings=mine.get("settings"))
 
 
 def _fail_walks_after(monkeypatch, which, xi_fail):

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+from collections.abc import Mapping
 
 import numpy as np
 import scipy.linalg as sla
@@ -302,10 +304,42 @@ def _run_split(problem, kind, norms, settings, modes, grid, groups):
     return ordered
 
 
+def _settings(tol, overrides) -> TraceSettings:
+    """TraceSettings at ``tol`` with the user's overrides, each checked (InputError)."""
+    base = {"eta_target": accepted_error(float(tol))}
+    if overrides is None:
+        return TraceSettings(**base)
+    if not isinstance(overrides, Mapping):
+        raise InputError(f"settings must be a dict of continuation settings, not "
+                         f"{type(overrides).__name__}")
+    kinds = {f.name: f.type for f in dataclasses.fields(TraceSettings)
+             if f.name != "eta_target"}
+    unknown = sorted(set(overrides) - set(kinds))
+    if unknown:
+        raise InputError(f"unknown continuation setting(s) {unknown} (eta_target is set by "
+                         f"tol); known: {sorted(kinds)}")
+    for name, value in overrides.items():
+        if kinds[name] == "int":
+            ok = isinstance(value, (int, np.integer)) and not isinstance(value, bool) \
+                and value >= 1
+            if not ok:
+                raise InputError(f"settings[{name!r}] must be an integer >= 1, got {value!r}")
+        else:
+            ok = isinstance(value, (int, float, np.integer, np.floating)) and \
+                not isinstance(value, bool) and 0 < value < 1
+            if not ok:  # every real setting is a fraction
+                raise InputError(f"settings[{name!r}] must be a number in (0, 1), got "
+                                 f"{value!r}")
+    try:
+        return TraceSettings(**base, **{k: v for k, v in overrides.items()})
+    except ValueError as exc:
+        raise InputError(f"settings: {exc}") from None
+
+
 # -------------------------------------------------------------------- the API
 @_mpi.collective("trace_modes")
 def trace_modes(family, xi, *, start, comm=None, tol=1e-10, method="auto", groups=1,
-                start_rtol=0.1) -> Trajectories:
+                start_rtol=0.1, settings=None) -> Trajectories:
     """Trajectories omega_n(xi) of damped modes, by continuation from their undamped frequency.
 
     The family is ``P(omega, xi) = omega^2 M + i omega xi C - K`` (PHYSICS.md
@@ -358,6 +392,12 @@ def trace_modes(family, xi, *, start, comm=None, tol=1e-10, method="auto", group
     start_rtol : float
         A start farther than ``start_rtol`` (relative) from every undamped mode
         is an error.
+    settings : dict, optional
+        Overrides of the continuation's numerical settings, the fields of
+        :class:`granslepc.continuation.tracer.TraceSettings` other than
+        ``eta_target`` (set by ``tol``). Smaller steps where overdamped branches
+        crowd: ``{"predictor_tol": 1e-5, "gap_fraction": 0.1, "neighbour_every":
+        1, "krylov": 6}`` (several times the work).
 
     Returns
     -------
@@ -366,21 +406,23 @@ def trace_modes(family, xi, *, start, comm=None, tol=1e-10, method="auto", group
 
     Notes
     -----
-    Cost: about one LU of P (n x n, complex) and four solves with it per
-    continuation step, and about one step per grid point and branch away from
-    exceptional points and crowded parts of the spectrum (the step is limited
-    by the distance to the nearest other eigenvalue), a few more near each
-    exceptional point. A grid point on an exceptional point to roundoff gets
-    the double eigenvalue for both branches, which is determined to sqrt(eps)
-    relative only; grid points near it are as accurate as their condition
-    number ``~ (xi_c / |xi - xi_c|)^(1/2)`` allows.
+    Cost: about one step per grid point and branch away from exceptional
+    points and crowded parts of the spectrum (the step is limited by the
+    distance to the nearest other eigenvalue), a few more near each
+    exceptional point. On a sparse problem a step takes a few solves with a
+    factorization of P (n x n, complex) made at an earlier step, and a new
+    factorization every few steps (the paper's Fig. 4 scenario on N = 400:
+    0.23 factorizations and 2.9 solves per traced point). A grid point on an
+    exceptional point to roundoff gets the double eigenvalue for both branches,
+    which is determined to sqrt(eps) relative only; grid points near it are as
+    accurate as their condition number ``~ (xi_c / |xi - xi_c|)^(1/2)`` allows.
 
     Raises
     ------
     InputError
         Bad family, grid, start (a zero mode, or far from every undamped mode,
-        or two starts on the same mode), tol, method, groups; a family without
-        damping pattern (C = 0); arguments that differ between ranks.
+        or two starts on the same mode), tol, method, groups, settings; a family
+        without damping pattern (C = 0); arguments that differ between ranks.
     ConvergenceError
         A step or the exceptional point could not be computed (the message says
         where).
@@ -393,7 +435,9 @@ def trace_modes(family, xi, *, start, comm=None, tol=1e-10, method="auto", group
     start = _starts(start)
     _check_scalars(tol, method, groups, start_rtol, world.size)
     _mpi.check_agree(world, "trace_modes", xi=grid, start=start, tol=float(tol), method=method,
-                     groups=int(groups), start_rtol=float(start_rtol))
+                     groups=int(groups), start_rtol=float(start_rtol),
+                     settings=dict(settings) if isinstance(settings, Mapping) else settings)
+    config = _settings(tol, settings)
     n = problem.n
     kind = method if method != "auto" else ("dense" if n <= DENSE_AUTO_MAX else "mumps")
     if kind == "dense" and n > DENSE_MAX:
@@ -403,7 +447,7 @@ def trace_modes(family, xi, *, start, comm=None, tol=1e-10, method="auto", group
     norms = problem.norms
     w0, vectors = _pick_starts(problem, start, kind == "dense", float(start_rtol))
     modes = list(zip(w0, vectors, strict=True))
-    settings = TraceSettings(eta_target=accepted_error(float(tol)))
+    settings = config
     grid_r = grid * fu
     if method == "auto" and problem.xi not in (None, 0.0):
         # B(xi) = xi c K: every point in closed form (PHYSICS.md 5), nothing to continue
