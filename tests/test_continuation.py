@@ -320,6 +320,18 @@ def test_near_crossing_without_swap(method):
             assert np.isnan(tr.xi_c[col])
 
 
+def _assert_same_trajectories(tr, ref, rtol):
+    """tr equals ref: every traced and partner value to rtol of omega_n0, the same
+    points past xi_c, and xi_c to 1e-10."""
+    scale = np.abs(ref.omega_n0)[None, :]
+    assert np.max(np.abs(tr.omega - ref.omega) / scale) <= rtol
+    past = ~np.isnan(ref.partner)
+    np.testing.assert_array_equal(past, ~np.isnan(tr.partner))
+    assert np.max(np.abs(tr.partner - ref.partner)[past] /
+                  np.broadcast_to(scale, past.shape)[past]) <= rtol
+    np.testing.assert_allclose(tr.xi_c, ref.xi_c, rtol=1e-10)
+
+
 @pytest.mark.parametrize("basis_max", [128, 16])
 def test_sparse_path_equals_dense(monkeypatch, basis_max):
     """The sparse path (MUMPS, the subspace corrector on each mode's path basis) traces
@@ -347,13 +359,7 @@ def test_sparse_path_equals_dense(monkeypatch, basis_max):
     sparse = trace_modes(model, xi, start=starts, method="mumps",
                          settings={"basis_max": basis_max})
     assert np.all(np.isfinite(dense.xi_c))
-    scale = np.abs(dense.omega_n0)[None, :]
-    assert np.max(np.abs(sparse.omega - dense.omega) / scale) <= PATH_RTOL
-    past = ~np.isnan(dense.partner)
-    np.testing.assert_array_equal(past, ~np.isnan(sparse.partner))
-    assert np.max(np.abs(sparse.partner - dense.partner)[past] /
-                  np.broadcast_to(scale, past.shape)[past]) <= PATH_RTOL
-    np.testing.assert_allclose(sparse.xi_c, dense.xi_c, rtol=1e-10)
+    _assert_same_trajectories(sparse, dense, PATH_RTOL)
     assert sparse.backward_error.max() <= 1e-12
     # the small basis restarted many times; the default one never filled up (n = 42)
     assert (len(restarts) > 20) if basis_max == 16 else not restarts
@@ -372,13 +378,7 @@ def test_smaller_steps_on_request_trace_the_same_branches():
                          settings={"predictor_tol": 1e-5, "gap_fraction": 0.1,
                                    "neighbour_every": 1, "krylov": 6})
     assert np.all(strict.work["steps"] > 2 * default.work["steps"])
-    scale = np.abs(default.omega_n0)[None, :]
-    assert np.max(np.abs(strict.omega - default.omega) / scale) <= PATH_RTOL
-    past = ~np.isnan(default.partner)
-    np.testing.assert_array_equal(past, ~np.isnan(strict.partner))
-    assert np.max(np.abs(strict.partner - default.partner)[past] /
-                  np.broadcast_to(scale, past.shape)[past]) <= PATH_RTOL
-    np.testing.assert_allclose(strict.xi_c, default.xi_c, rtol=1e-10)
+    _assert_same_trajectories(strict, default, PATH_RTOL)
 
 
 # ------------------------------------------------------------------ the result
@@ -463,13 +463,7 @@ def test_mpi_distributed_and_split_equal_serial(comm):
     serial = trace_modes(model, xi, start=starts, method="dense")
     for method, groups in (("mumps", 1), ("mumps", comm.size), ("dense", comm.size)):
         tr = trace_modes(model, xi, start=starts, method=method, groups=groups)
-        scale = np.abs(tr.omega_n0)[None, :]
-        assert np.max(np.abs(tr.omega - serial.omega) / scale) <= 1e-10
-        past = ~np.isnan(serial.partner)
-        np.testing.assert_array_equal(past, ~np.isnan(tr.partner))
-        assert np.max(np.abs(tr.partner - serial.partner)[past] /
-                      np.broadcast_to(scale, past.shape)[past]) <= 1e-10
-        np.testing.assert_allclose(tr.xi_c, serial.xi_c, rtol=1e-10)
+        _assert_same_trajectories(tr, serial, 1e-10)
         for other in comm.allgather(tr.to_arrays()):
             assert Trajectories.from_arrays(other) == Trajectories.from_arrays(tr.to_arrays())
 

@@ -331,7 +331,7 @@ def _settings(tol, overrides) -> TraceSettings:
                 raise InputError(f"settings[{name!r}] must be a number in (0, 1), got "
                                  f"{value!r}")
     try:
-        return TraceSettings(**base, **{k: v for k, v in overrides.items()})
+        return TraceSettings(**base, **overrides)
     except ValueError as exc:
         raise InputError(f"settings: {exc}") from None
 
@@ -447,19 +447,18 @@ def trace_modes(family, xi, *, start, comm=None, tol=1e-10, method="auto", group
     norms = problem.norms
     w0, vectors = _pick_starts(problem, start, kind == "dense", float(start_rtol))
     modes = list(zip(w0, vectors, strict=True))
-    settings = config
     grid_r = grid * fu
     if method == "auto" and problem.xi not in (None, 0.0):
         # B(xi) = xi c K: every point in closed form (PHYSICS.md 5), nothing to continue
-        results = _closed_form(problem, problem.xi, modes, grid_r, settings.eta_target)
+        results = _closed_form(problem, problem.xi, modes, grid_r, config.eta_target)
         return _assemble(results, grid, w0, fu, isinstance(start, str), "proportional",
                          float(tol), damping_model)
     log.info("tracing %d mode(s) over %d values of xi (%s, %d group(s))", len(modes),
              len(grid), kind, groups)
     if groups == 1:
-        results = _run(problem, kind, norms, settings, modes, grid_r, world)
+        results = _run(problem, kind, norms, config, modes, grid_r, world)
     else:
-        results = _run_split(problem, kind, norms, settings, modes, grid_r, int(groups))
+        results = _run_split(problem, kind, norms, config, modes, grid_r, int(groups))
     return _assemble(results, grid, w0, fu, isinstance(start, str), kind, float(tol),
                      damping_model)
 

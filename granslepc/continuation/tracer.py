@@ -163,15 +163,15 @@ class TraceSettings:
     krylov: int = 3
     history: int = 5
     basis_max: int = 128
+    subspace_rate: float = 0.5
+    subspace_max: int = 10
+    neighbour_every: int = 4
 
     def __post_init__(self):
         least = 2 * (self.history + 1) + 2
         if self.basis_max < least:
             raise ValueError(f"basis_max = {self.basis_max} is below 2 (history + 1) + 2 = "
                              f"{least}: a restarted path basis would have no room to grow")
-    subspace_rate: float = 0.5
-    subspace_max: int = 10
-    neighbour_every: int = 4
 
 
 @dataclass
@@ -447,9 +447,8 @@ class _PathBasis:
         the root nearest z of ``y^T Pp(z) y = 0``: inverse iteration with the
         Rayleigh shift, locally cubic for a complex-symmetric family. Up to 8
         iterations, until z moves by less than ``1e-8 |z|`` (the next move would be
-        below roundoff). On the axis
-        (``axis``) in real arithmetic with ``z = -i s``. The pair is checked by
-        the caller, with the full residual.
+        below roundoff). On the axis (``axis``) in real arithmetic with ``z = -i s``.
+        The pair is checked by the caller, with the full residual.
         """
         q = self.q
         Mp, Cp, Kp = self.P[:, :q, :q]
@@ -579,8 +578,8 @@ class ModeTracer:
             for _ in range(cfg.max_newton + 1):
                 if cur.eta <= cfg.eta_target:
                     why = accept(cur)
-                    if why is None and self._basis is not None and not self._basis.full:
-                        self._basis.add(cur.x)  # Newton's pair: into the path basis
+                    if why is None and self._basis is not None:
+                        self._basis.add(cur.x)  # Newton's pair: into the path basis (if room)
                     return (cur, None) if why is None else (None, why)
                 fresh = fresh_next or sigma is None
                 if fresh:

@@ -227,7 +227,8 @@ def _rayleigh_roots(omega, X, M, B, K):
     computed values are about sqrt(eps) apart and their vectors do not pin them, so
     the root is no better there. Three sparse products for all pairs, on rank 0, so
     the result does not depend on the number of ranks. The root is
-    :func:`granslepc._roots.rayleigh_root`, for all pairs in one compiled pass.
+    :func:`granslepc._roots.rayleigh_root`, one call per pair; the sums and residual
+    norms around it are compiled passes over all pairs.
     """
     X = np.ascontiguousarray(X, dtype=complex)
     n, k = X.shape
