@@ -429,7 +429,8 @@ def test_bad_input():
                       ({"krylov": 0}, "integer >= 1"), ({"krylov": 2.5}, "integer >= 1"),
                       ({"krylov": True}, "integer >= 1"), ({"mac_min": 1.5}, r"in \(0, 1\)"),
                       ({"gap_fraction": np.nan}, r"in \(0, 1\)"),
-                      ({"basis_max": 8}, "basis_max = 8 is below"), ([1e-5], "dict")):
+                      ({"basis_max": 8}, "basis_max = 8 is below"), ([1e-5], "dict"),
+                      ({"axis_index": 1}, "True or False")):
         with pytest.raises(InputError, match=what):
             trace_modes(model, good, start=[w0[3]], settings=bad)
     # no damping pattern
@@ -564,3 +565,117 @@ def test_a_branch_lost_in_the_step_that_passes_xi_c_keeps_xi_c(monkeypatch):
     np.testing.assert_array_equal(tr.omega[:i], ref.omega[:i])
     assert np.isfinite(ref.omega[i:]).all() and np.isnan(tr.omega[i:]).all()
     np.testing.assert_array_equal(tr.partner, ref.partner)
+
+
+# ------------------------------------------------------- identity on the axis
+def test_decoupled_branches_cross_on_the_axis():
+    """Two decoupled oscillators (M = I, C = diag(1, 10), K = diag(1, 100)): past both
+    xi_c = 2 the fast branch of the first and the slow branch of the second cross exactly
+    on the imaginary axis. The identity check sees the count change, traces the interval
+    again, finds the same pair, and keeps the crossing: every point is the exact root."""
+    M = sp.identity(2, format="csr")
+    C, K = sp.diags([1.0, 10.0]).tocsr(), sp.diags([1.0, 100.0]).tocsr()
+    problem = QuadraticEigenproblem.from_matrices(M, C, K)
+    xi = np.linspace(0.0, 6.0, 61)
+    for method in ("dense", "mumps"):
+        tr = trace_modes(problem, xi, start=[1.0, 10.0], method=method)
+        np.testing.assert_allclose(tr.xi_c, [2.0, 2.0], rtol=1e-10)
+        for j, (k, c) in enumerate(((1.0, 1.0), (100.0, 10.0))):
+            b = xi * c
+            r = np.sqrt((b * b - 4 * k).astype(complex))
+            slow, fast = -0.5j * (b - r), -0.5j * (b + r)
+            over = xi > 2.0
+            assert np.max(np.abs(tr.omega[over, j] / slow[over] - 1)) <= PATH_RTOL
+            assert np.max(np.abs(tr.partner[over, j] / fast[over] - 1)) <= PATH_RTOL
+        # the crossing is in the grid, and each branch through it was traced again once
+        s_fast, s_slow = -tr.partner[:, 0].imag, -tr.omega[:, 1].imag
+        assert np.any(np.diff(np.sign(s_fast - s_slow)[over]) != 0)
+        assert list(tr.work["retraces"]) == [1, 1]
+
+
+def _other_axis_pair(tracer, pair, side):
+    """The eigenpair of the tracer's family on the imaginary axis nearest ``pair`` but for
+    it, above (side +1) or below (-1) it in s = -Im w, by scipy's dense companion solve."""
+    fam = tracer.fam
+    n, xi = fam.n, pair.xi
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-fam.Kd, -xi * fam.Cd]])
+    E = np.block([[np.eye(n), np.zeros((n, n))], [np.zeros((n, n)), fam.Md]])
+    lam, V = sla.eig(A, E)
+    w = 1j * lam
+    s, s0 = -w.imag, -pair.omega.imag
+    ok = (np.abs(w.real) <= 1e-9 * np.abs(w)) & (side * (s - s0) > 1e-6 * s0)
+    j = np.flatnonzero(ok)[np.argmin(np.abs(s[ok] - s0))]
+    return tracer._evaluate(xi, V[:n, j].real.astype(complex), 1j * w[j].imag, axis=True)
+
+
+def _inject_jumps(monkeypatch, xi_at, sides):
+    """Put the traced branch (slot 'main') onto another axis branch at xi_at: on the first
+    pass onto the one on ``sides[0]``, on a strict retrace onto ``sides[1]`` (None: not)."""
+    from granslepc.continuation import tracer as tracer_module
+
+    walk = tracer_module.ModeTracer._walk
+    made = []
+
+    def jumping(self, w, g):
+        pair, ep = walk(self, w, g)
+        strict = self.cfg.neighbour_every == 1
+        side = sides[1] if strict else sides[0]
+        if w.slot == "main" and w.kind == "axis" and g == xi_at and side is not None \
+                and len(made) < 1 + strict:
+            w.pt, w.prev = _other_axis_pair(self, pair, side), None
+            made.append(w.pt.omega)
+            return w.pt, ep
+        return pair, ep
+
+    monkeypatch.setattr(tracer_module.ModeTracer, "_walk", jumping)
+    return made
+
+
+def test_a_jump_on_the_axis_is_caught_and_traced_again(monkeypatch):
+    """A slow branch put onto the neighbouring axis eigenvalue (what a long step through a
+    crowd of overdamped branches does) is caught by the inertia count and the intervals
+    since the last check are traced again: the trajectory is the undisturbed one."""
+    model = _model(14, "slip", "contact")
+    w0, _ = _undamped(14, "slip")
+    xi = np.linspace(0.0, 3 * 2 / w0[0], 25)
+    ref = trace_modes(model, xi, start=[w0[0]], method="dense")
+    at = 17
+    assert ref.xi_c[0] < xi[at - 3] and ref.work["retraces"][0] == 0
+    made = _inject_jumps(monkeypatch, xi[at] / model.time_unit, (+1, None))
+    tr = trace_modes(model, xi, start=[w0[0]], method="dense")
+    assert len(made) == 1 and abs(made[0] * model.frequency_unit - ref.omega[at, 0]) > \
+        1e-6 * abs(ref.omega[at, 0])  # it was put on another eigenvalue
+    assert tr.work["retraces"][0] == 1
+    _assert_same_trajectories(tr, ref, PATH_RTOL)
+
+
+def test_a_branch_the_retrace_cannot_keep_ends_with_nan(monkeypatch):
+    """If the retrace lands on another wrong branch than the first pass, the branch ends
+    there with NaN and a warning; xi_c and the partner branch are kept."""
+    from granslepc.errors import ContinuationWarning
+
+    model = _model(14, "slip", "contact")
+    w0, _ = _undamped(14, "slip")
+    xi = np.linspace(0.0, 3 * 2 / w0[0], 25)
+    ref = trace_modes(model, xi, start=[w0[0]], method="dense")
+    at = 17
+    made = _inject_jumps(monkeypatch, xi[at] / model.time_unit, (+1, -1))
+    with pytest.warns(ContinuationWarning, match="lost its identity"):
+        tr = trace_modes(model, xi, start=[w0[0]], method="dense")
+    assert len(made) == 2
+    assert np.all(np.isnan(tr.omega[at:, 0])) and np.all(np.isfinite(ref.omega[at:, 0]))
+    np.testing.assert_allclose(tr.omega[:at, 0], ref.omega[:at, 0], rtol=PATH_RTOL)
+    assert tr.xi_c[0] == ref.xi_c[0]
+    np.testing.assert_array_equal(tr.partner[:, 0], ref.partner[:, 0])
+
+
+def test_identity_check_can_be_switched_off():
+    """settings={"axis_index": False}: no inertia count is taken (and the same branches
+    result on a problem where no jump happens)."""
+    model = _model(14, "slip", "contact")
+    w0, _ = _undamped(14, "slip")
+    xi = np.linspace(0.0, 3 * 2 / w0[0], 13)
+    on = trace_modes(model, xi, start=[w0[0]], method="dense")
+    off = trace_modes(model, xi, start=[w0[0]], method="dense", settings={"axis_index": False})
+    assert on.work["checks"][0] > 0 and off.work["checks"][0] == 0
+    _assert_same_trajectories(off, on, 0.0)

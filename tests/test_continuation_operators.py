@@ -166,3 +166,65 @@ def test_a_path_basis_too_small_to_restart_in_is_refused():
     with pytest.raises(ValueError, match=r"basis_max = 13 is below 2 \(history \+ 1\) \+ 2 = 14"):
         TraceSettings(eta_target=1e-12, history=5, basis_max=13)
     assert TraceSettings(eta_target=1e-12, history=5, basis_max=14).basis_max == 14
+
+
+def _counts_case():
+    """The test matrices and points (s, xi) where Q(s, xi) = -s^2 M + s xi C - K has no
+    eigenvalue within 1e-8 ||Q|| of zero (so its inertia is decided beyond roundoff)."""
+    M, C, K = _matrices()
+    points = []
+    for s in np.linspace(0.05, 12.0, 40):
+        for xi in (0.3, 2.0, 9.0):
+            ev = np.linalg.eigvalsh((-s * s * M + s * xi * C - K).toarray())
+            if np.min(np.abs(ev)) > 1e-8 * np.max(np.abs(ev)):
+                points.append((s, xi, int(np.sum(ev < 0))))
+    counts = {c for _, _, c in points}
+    assert len(points) >= 100 and len(counts) >= 10  # the points span many inertias
+    return (M, C, K), points
+
+
+@pytest.mark.parametrize("which", ["sparse", "dense"])
+def test_inertia_of_q_matches_eigvalsh(which):
+    """negatives(s, xi), the identity count of the overdamped branches, equals the number
+    of negative eigenvalues of Q(s, xi) that numpy's eigvalsh gives."""
+    (M, C, K), points = _counts_case()
+    fam = dict(zip(("sparse", "dense"), _families(M, C, K), strict=True))[which]
+    assert [fam.negatives(s, xi) for s, xi, _ in points] == [c for _, _, c in points]
+    fam.destroy()
+
+
+@pytest.mark.mpi
+def test_inertia_of_q_on_two_ranks(comm):
+    """The distributed family's count (gathered on rank 0) is the same on every rank and
+    equals eigvalsh's."""
+    (M, C, K), points = _counts_case()
+    sparse, _ = _families(M, C, K)
+    got = [sparse.negatives(s, xi) for s, xi, _ in points]
+    assert got == [c for _, _, c in points]
+    assert comm.allgather(got) == [got] * comm.size
+    sparse.destroy()
+
+
+def test_inertia_with_two_by_two_pivots_and_no_diagonal():
+    """A zero diagonal forces 2 x 2 pivots on the dense LDL^T, and rules out the sparse one
+    (diagonal pivots only): it says so (None) and the family counts densely."""
+    from granslepc.continuation.operators import dense_negatives, sparse_negatives
+
+    rng = np.random.default_rng(5)
+    for n in (2, 7, 40):
+        A = rng.standard_normal((n, n))
+        A = A + A.T
+        np.fill_diagonal(A, 0.0)
+        want = int(np.sum(np.linalg.eigvalsh(A) < 0))
+        assert dense_negatives(A) == want
+        assert sparse_negatives(sp.csc_matrix(A)) in (None, want)
+    assert sparse_negatives(sp.csc_matrix(np.array([[0.0, 1.0], [1.0, 0.0]]))) is None
+    # the family's count where the sparse one cannot be used: Q(0) = -K, zero diagonal
+    n = 6
+    K = sp.csr_matrix(np.kron(np.eye(n // 2), [[0.0, 1.0], [1.0, 0.0]]))
+    assert sparse_negatives(sp.csc_matrix(-K)) is None
+    problem = QuadraticEigenproblem.from_matrices(sp.identity(n, format="csr"), None, K)
+    fam = SparseFamily(problem.M, problem.M, problem.K, comm=problem.comm,
+                       norms=(1.0, 1.0, 1.0), frequency_unit=1.0)
+    assert fam.negatives(0.0, 0.0) == n // 2
+    fam.destroy()

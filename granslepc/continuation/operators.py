@@ -29,6 +29,7 @@ import numba as nb
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from .._numba import ensure_cache
 from .._petsc import PETSc
@@ -40,12 +41,16 @@ __all__ = ["SparseFamily", "DenseFamily", "SolveFailure", "OPTIONS_PREFIX"]
 
 #: PETSc options prefix of every solver the continuation creates.
 OPTIONS_PREFIX = "gs_trace_"
+#: Largest n counted densely when the sparse LDL^T of an inertia count cannot be used.
+DENSE_MAX = 8000
 #: LU package: MUMPS pivots, and P(omega) near an eigenvalue is nearly singular
 #: and indefinite by design (PETSc's own LU does not pivot).
 LU_PACKAGE = "mumps"
 
 # LAPACK LU of a complex matrix and solves with it, without scipy's checks around them
 _getrf, _getrs = sla.get_lapack_funcs(("getrf", "getrs"), dtype=complex)
+# LAPACK LDL^T (Bunch-Kaufman) of a real symmetric matrix, for inertia
+_sytrf, = sla.get_lapack_funcs(("sytrf",), dtype=float)
 
 _SUBSET = PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN
 _DIFFERENT = PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN
@@ -53,6 +58,52 @@ _DIFFERENT = PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN
 
 class SolveFailure(Exception):
     """A factorization or solve failed (exactly singular matrix, or a PETSc error)."""
+
+
+def dense_negatives(A) -> int:
+    """Number of negative eigenvalues of a real symmetric matrix (Sylvester's law of inertia).
+
+    From the block diagonal D of a Bunch-Kaufman ``A = L D L^T`` (LAPACK sytrf, backward
+    stable): each 1 x 1 block counts by its sign, each 2 x 2 block by its determinant and
+    trace. A zero eigenvalue is not counted.
+    """
+    ldu, ipiv, _ = _sytrf(np.array(A, float, order="F"), lower=1)
+    d = np.diagonal(ldu)
+    neg, i, n = 0, 0, len(d)
+    while i < n:
+        if ipiv[i] < 0 and i + 1 < n:  # a 2 x 2 block in rows i, i + 1
+            a, b, c = d[i], ldu[i + 1, i], d[i + 1]
+            det = a * c - b * b
+            neg += 1 if det < 0 else (2 if det > 0 and a + c < 0 else 0)
+            i += 2
+        else:
+            neg += int(d[i] < 0)
+            i += 1
+    return neg
+
+
+def sparse_negatives(A) -> int | None:
+    """Number of negative eigenvalues of a real symmetric sparse matrix, or None.
+
+    SuperLU with a symmetric fill-reducing ordering and diagonal pivots only
+    (``SymmetricMode``, pivot threshold 0), so that ``P A P^T = L U`` with
+    ``U = D L^T``: a congruence, and the signs of U's diagonal are the inertia
+    (row scalings by positive factors do not change them). None when SuperLU had to
+    take an off-diagonal pivot (the factorization is then not a congruence) or met an
+    exactly zero or non-finite pivot; the caller counts densely instead.
+    """
+    A = sp.csc_matrix(A)
+    try:
+        lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
+    except RuntimeError:  # an exactly singular factor
+        return None
+    if not np.array_equal(lu.perm_r, lu.perm_c):
+        return None
+    d = lu.U.diagonal()
+    if not np.all(np.isfinite(d)) or np.any(d == 0):
+        return None
+    return int(np.count_nonzero(d < 0))
 
 
 def _direct_ksp(comm, symmetric=False):
@@ -292,6 +343,7 @@ class SparseFamily(_Family):
         self._xv, self._yv = M.createVecs()
         self._outs = [M.createVecLeft() for _ in range(3)]
         self._qep_mats = None
+        self._gathered = None  # M, C, K on rank 0 for the inertia of Q (negatives)
 
     # -------------------------------------------------------------- products
     def apply(self, x):
@@ -421,6 +473,37 @@ class SparseFamily(_Family):
         return z_local, np.asarray(z_border, float)
 
     # ----------------------------------------------------------- eigensolver
+    def negatives(self, s, xi) -> int:
+        """Negative eigenvalues of the real ``Q(s, xi) = -s^2 M + s xi C - K`` (P at omega = -i s).
+
+        M, C, K are gathered once on rank 0, which counts by a sparse LDL^T
+        (:func:`sparse_negatives`; densely, by :func:`dense_negatives`, if that one
+        cannot); every rank gets the count.
+        """
+        if self._gathered is None:
+            parts = self.mpi.gather((self._indptr, self._indices, *self._values), root=0)
+            if self.mpi.rank == 0:
+                ptr = [parts[0][0]]
+                for p in parts[1:]:
+                    ptr.append(p[0][1:] + ptr[-1][-1])
+                self._gathered = (np.concatenate(ptr), *(np.concatenate([p[i] for p in parts])
+                                                       for i in range(1, 5)))
+            else:
+                self._gathered = ()
+        count = None
+        if self.mpi.rank == 0:
+            ptr, ind, m, c, k = self._gathered
+            # Q is symmetric: its CSR arrays are also those of its CSC form
+            Q = sp.csc_matrix(((-s * s) * m + (s * xi) * c - k, ind, ptr), shape=(self.n, self.n))
+            count = sparse_negatives(Q)
+            if count is None and self.n <= DENSE_MAX:
+                count = dense_negatives(Q.toarray())
+        count = self.mpi.bcast(count, root=0)
+        if count is None:
+            raise SolveFailure(f"no inertia of Q(s = {s:.6g}): the sparse LDL^T needed a "
+                               f"pivot off the diagonal and n = {self.n} > {DENSE_MAX}")
+        return count
+
     def qep(self, xi) -> QuadraticEigenproblem:
         """The eigenproblem at damping xi (problem units): ``B = xi C``, K and M shared."""
         B = self.C.copy()
@@ -557,6 +640,10 @@ class DenseFamily(_Family):
         if not np.all(np.isfinite(z)):
             raise SolveFailure("the exceptional-point Jacobian is singular")
         return z[:n], z[n:]
+
+    def negatives(self, s, xi) -> int:
+        """Dense counterpart of :meth:`SparseFamily.negatives`."""
+        return dense_negatives((-s * s) * self.Md + (s * xi) * self.Cd - self.Kd)
 
     def _mats(self):
         if self._petsc is None:

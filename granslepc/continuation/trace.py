@@ -26,6 +26,8 @@ log = logging.getLogger(__name__)
 DENSE_AUTO_MAX = 200
 #: method="dense" accepts at most this many dofs (dense matrices on one process).
 DENSE_MAX = 4000
+#: The work counted per traced mode (Trajectories.work).
+WORK = ("factorizations", "solves", "steps", "fallbacks", "checks", "retraces")
 #: An undamped mode with omega_0 <= ZERO_TOL sqrt(||K|| / ||M||) is a zero mode.
 ZERO_TOL = 1e-6
 
@@ -231,7 +233,7 @@ def _closed_form(problem, c, modes, grid, eta_target):
                     f"proportional trajectory from omega_0 = {w0 * problem.frequency_unit:.6g} "
                     f"rad/s: backward error {worst:.2e} above {eta_target:.1e} (the undamped "
                     "pair is not accurate enough); use method='mumps' to continue instead")
-            out.append((res, {"factorizations": 0, "solves": 0, "steps": 0, "fallbacks": 0}))
+            out.append((res, dict.fromkeys(WORK, 0)))
     finally:
         _mpi.release(xv.destroy, mx.destroy, kx.destroy)
     return out
@@ -250,7 +252,8 @@ def _trace_all(family, settings, modes, grid):
                 res = tracer.trace(w0, family.local(x), grid)
                 work = {"factorizations": family.factorizations - f0,
                         "solves": family.solves - s0, "steps": res.steps,
-                        "fallbacks": res.fallbacks}
+                        "fallbacks": res.fallbacks, "checks": res.checks,
+                        "retraces": res.retraces}
                 out.append((res, work))
     finally:
         _mpi.release(tracer.destroy, family.destroy)
@@ -319,7 +322,10 @@ def _settings(tol, overrides) -> TraceSettings:
         raise InputError(f"unknown continuation setting(s) {unknown} (eta_target is set by "
                          f"tol); known: {sorted(kinds)}")
     for name, value in overrides.items():
-        if kinds[name] == "int":
+        if kinds[name] == "bool":
+            if not isinstance(value, (bool, np.bool_)):
+                raise InputError(f"settings[{name!r}] must be True or False, got {value!r}")
+        elif kinds[name] == "int":
             ok = isinstance(value, (int, np.integer)) and not isinstance(value, bool) \
                 and value >= 1
             if not ok:
@@ -395,9 +401,11 @@ def trace_modes(family, xi, *, start, comm=None, tol=1e-10, method="auto", group
     settings : dict, optional
         Overrides of the continuation's numerical settings, the fields of
         :class:`granslepc.continuation.tracer.TraceSettings` other than
-        ``eta_target`` (set by ``tol``). Smaller steps where overdamped branches
-        crowd: ``{"predictor_tol": 1e-5, "gap_fraction": 0.1, "neighbour_every":
-        1, "krylov": 6}`` (several times the work).
+        ``eta_target`` (set by ``tol``). Smaller steps everywhere:
+        ``{"predictor_tol": 1e-5, "gap_fraction": 0.1, "neighbour_every": 1,
+        "krylov": 6}`` (several times the work; the identity check of the
+        overdamped branches uses them where it has to trace an interval again).
+        ``{"axis_index": False}`` turns that check off.
 
     Returns
     -------
@@ -416,6 +424,16 @@ def trace_modes(family, xi, *, start, comm=None, tol=1e-10, method="auto", group
     exceptional point to roundoff gets the double eigenvalue for both branches,
     which is determined to sqrt(eps) relative only; grid points near it are as
     accurate as their condition number ``~ (xi_c / |xi - xi_c|)^(1/2)`` allows.
+
+    The overdamped branches on the imaginary axis are checked for jumps onto
+    other branches at grid points (at the first on the axis, then at strides of
+    1, 2, 4, up to 8 grid points, and at the last) by the inertia of the real
+    symmetric ``Q(s, xi) = P(-i s, xi)`` just below the branch (one real sparse
+    LDL^T on rank 0, SuperLU, for each check; about a quarter of the
+    factorizations of the paper's Fig. 4 scenario); the intervals since the
+    last passed check are traced again with smaller steps when it fails
+    (``work["checks"]``, ``work["retraces"]``), and a branch that cannot be
+    kept ends with NaN and a ContinuationWarning.
 
     Raises
     ------
@@ -465,7 +483,7 @@ def trace_modes(family, xi, *, start, comm=None, tol=1e-10, method="auto", group
 
 def _assemble(results, grid, w0, fu, mirrors, kind, tol, damping_model):
     cols = {k: [] for k in ("omega", "eta", "partner", "partner_eta", "xi_c", "omega_c")}
-    work = {k: [] for k in ("factorizations", "solves", "steps", "fallbacks")}
+    work = {k: [] for k in WORK}
     for res, wk in results:
         cols["omega"].append(res.omega * fu)
         cols["eta"].append(res.eta)

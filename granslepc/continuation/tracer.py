@@ -72,10 +72,25 @@ Exceptional points
     decreases with xi (slow), the mirror image with the one whose s increases
     (fast). So the slow branch continues a mode past its critical damping, and
     with ``start="all"`` every eigenvalue is listed once at every xi.
+Identity on the axis
+    On the imaginary axis the MAC is not enough: a branch there moves in one
+    dimension, through crowds of other overdamped branches, and a long step
+    across a near-collision lands on a neighbour with a MAC near 1 (the N = 400
+    frictional packing's highest modes do this at the default step sizes). But
+    there Q(s, xi) is real symmetric, and by Sylvester's law of inertia the number
+    of its negative eigenvalues just below the branch's s (an LDL^T,
+    ``negatives`` of the family) changes only where another zero of det Q crosses
+    the branch, which a coupled real symmetric family with one parameter does not
+    do (its zeros repel, or meet at an exceptional point, which is passed
+    explicitly). The count, taken where the branch enters the axis, is checked at
+    grid points (:meth:`ModeTracer._advance`); a failed check traces the
+    intervals since the last passed one again with small steps. Decoupled modes,
+    whose zeros do cross, give the same pair again, and the new count is kept.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import warnings
@@ -148,6 +163,11 @@ class TraceSettings:
     neighbour_every : int
         The neighbour estimate is renewed after a step with a new
         factorization, and at least every this many steps.
+    axis_index : bool
+        Check the identity of every overdamped branch at every grid point by
+        the inertia of ``Q(s, xi)`` just below it (one real sparse LDL^T each;
+        see the module docstring), and redo an interval that fails with
+        :meth:`strict` settings.
     """
 
     eta_target: float
@@ -166,12 +186,23 @@ class TraceSettings:
     subspace_rate: float = 0.5
     subspace_max: int = 10
     neighbour_every: int = 4
+    axis_index: bool = True
 
     def __post_init__(self):
         least = 2 * (self.history + 1) + 2
         if self.basis_max < least:
             raise ValueError(f"basis_max = {self.basis_max} is below 2 (history + 1) + 2 = "
                              f"{least}: a restarted path basis would have no room to grow")
+
+    def strict(self) -> TraceSettings:
+        """Smaller steps, a neighbour estimate at every step with a larger Krylov space.
+
+        What an interval of an overdamped branch whose identity check failed is
+        traced again with (several times the work of the defaults).
+        """
+        return dataclasses.replace(self, predictor_tol=min(self.predictor_tol, 1e-5),
+                                   gap_fraction=min(self.gap_fraction, 0.1),
+                                   neighbour_every=1, krylov=max(self.krylov, 6))
 
 
 @dataclass
@@ -323,11 +354,28 @@ class _Walker:
     tries: int = 0
     slot: str = "main"  # the family's factorization slot this branch works with
     passed: _EP | None = None  # the first exceptional point it went through (to the axis)
+    index: int | None = None  # on the axis: negatives of Q just below its s (its identity)
+    check: _Check | None = None  # the identity check's state (axis branches)
 
     def value(self, pt=None) -> complex:
         """The eigenvalue this branch stands for at pt (default its current point)."""
         w = (self.pt if pt is None else pt).omega
         return -np.conj(w) if self.kind == "complex" and self.sign < 0 else w
+
+
+#: Largest number of grid intervals between two identity checks of an overdamped branch.
+CHECK_STRIDE = 8
+
+
+@dataclass
+class _Check:
+    """The identity check of a branch: its last checked state and the pairs since."""
+
+    snap: tuple  # (grid index, walker copy, its pair's step size)
+    stride: int = 1  # grid intervals between checks
+    pending: int = 0  # grid intervals since the last check
+    seen: dict = dataclasses.field(default_factory=dict)  # grid index -> omega, unchecked
+    last: tuple | None = None  # (the last unchecked axis pair, the branch's count then)
 
 
 @dataclass
@@ -349,6 +397,8 @@ class BranchResult:
     steps: int = 0
     fallbacks: int = 0
     exceptional_points: int = 0
+    checks: int = 0
+    retraces: int = 0
 
 
 class _NearEP(Exception):
@@ -496,6 +546,8 @@ class ModeTracer:
         self.steps = 0
         self.fallbacks = 0
         self.folds = 0
+        self.checks = 0  # inertia counts of the axis identity check
+        self.retraces = 0  # grid intervals traced again after a failed check
 
     # ================================================================ pairs
     def _evaluate(self, xi, x, guess, axis=False, fixed=False) -> _Point:
@@ -1125,6 +1177,10 @@ class ModeTracer:
                     if rung is None:
                         break
                     w.pt = rung
+                # the branch's identity on the axis, from a pair the expansion vouches for
+                # (its distance to the other branch there is 2 beta sqrt(d))
+                w.index = self._index(w.pt, 2 * ep.beta * math.sqrt(d)) \
+                    if w.kind == "axis" and self.cfg.axis_index else None
                 continue
             if w.pt.xi >= g:
                 return w.pt, reached
@@ -1146,6 +1202,125 @@ class ModeTracer:
                             "not be located: Newton on its conditions failed") from None
                     continue
                 w.ep = ep
+
+    # ============================================================= identity
+    def _index(self, pt: _Point, gap=np.inf):
+        """Negatives of ``Q(s - e, xi)`` for the axis pair ``pt`` (w = -i s); None if unresolved.
+
+        ``e`` lies between the pair's error bound (16 ``|r| / |x^T P' x|``) and a quarter
+        of the distance to the nearest other eigenvalue (``gap``, or the estimated
+        neighbour's), at most ``1e-7 s``.
+        """
+        s = -pt.omega.imag
+        if pt.nb is not None:
+            gap = min(gap, abs(pt.nb.omega - pt.omega))
+        d = abs(pt.pprime)
+        err = pt.eta * self.fam.weight(pt.omega, pt.xi) / d if d > 0 else np.inf
+        e = max(min(1e-7 * s, 0.25 * gap), 16 * err)
+        if not (e < 0.5 * gap and e < s):
+            return None
+        self.checks += 1
+        try:
+            return self.fam.negatives(s - e, pt.xi)
+        except SolveFailure as exc:
+            log.info("no identity check at xi = %.6g: %s", pt.xi, exc)
+            return None
+
+    def _snapshot(self, w: _Walker, i):
+        """The walker's state at grid point i, from which an interval can be traced again."""
+        return i, dataclasses.replace(w), (None if w.pt is None else w.pt.h)
+
+    def _advance(self, w: _Walker, grid, i, record):
+        """:meth:`_walk` to ``grid[i]`` with the identity check of an overdamped branch.
+
+        ``record(j, pair)`` stores the pair of grid point j (``pair`` None: NaN); it is
+        called for i, and again for the grid points a retrace settles anew. Returns
+        the exceptional point :meth:`_walk` reports.
+
+        On the axis the pairs of a branch are the zeros of ``det Q(s, xi)``, Q real
+        symmetric, and the number of negative eigenvalues of Q just below the
+        branch's s (:meth:`_index`) stays the same as xi moves: it changes only where
+        a zero of det Q crosses the branch, and two zeros of a real symmetric family
+        with one parameter do not cross unless the modes are decoupled (they repel,
+        or meet at an exceptional point, which the branch passes explicitly). A grid
+        pair whose count differs from the branch's has jumped onto another branch.
+        The count is taken at the first grid point on the axis and then at grid
+        points ``stride`` apart, the stride doubling after each check passed, up to
+        ``CHECK_STRIDE``, and at the last grid point. When a check fails, the
+        intervals since the last check passed are traced again with
+        :meth:`TraceSettings.strict` settings, checking every grid point. A pair
+        with the right count is taken; a pair with another count that equals the
+        first pass's (the zeros did cross: decoupled modes, which the MAC tells
+        apart) makes that count the branch's; otherwise the branch ends there
+        (ConvergenceError).
+        """
+        if w.check is None:  # a new walker: an interval is traced again from its start
+            w.check = _Check(self._snapshot(w, i - 1))
+        pair, ep = self._walk(w, grid[i])
+        record(i, pair)
+        chk = w.check
+        if not (self.cfg.axis_index and w.kind == "axis" and w.index is not None
+                and pair is w.pt):
+            if chk.last is not None:  # it left the axis: its last pair there is checked
+                return self._settle(w, grid, i, record, *chk.last) or ep
+            w.check = _Check(self._snapshot(w, i))  # nothing to check: start again here
+            return ep
+        chk.seen[i] = pair.omega
+        chk.last = (pair, w.index)
+        chk.pending += 1
+        if chk.pending >= chk.stride or i == len(grid) - 1:
+            ep = self._settle(w, grid, i, record, pair, w.index) or ep
+        return ep
+
+    def _settle(self, w: _Walker, grid, i, record, pair, index):
+        """Check an axis pair of the branch, whose count should be ``index``.
+
+        The walker is at grid point i. On failure the intervals since the last check
+        are traced again (see :meth:`_advance`).
+        """
+        chk = w.check
+        count = self._index(pair)
+        if count is None or count == index:
+            w.check = _Check(self._snapshot(w, i), stride=min(2 * chk.stride, CHECK_STRIDE))
+            return None
+        j0, saved, h = chk.snap
+        log.info("identity check at xi = %.6g: %d negatives, the branch has %d; the grid "
+                 "intervals from xi = %.6g are traced again", pair.xi, count, index,
+                 grid[max(j0, 0)])
+        for f in dataclasses.fields(w):  # back to grid point j0
+            if f.name != "check":
+                setattr(w, f.name, getattr(saved, f.name))
+        if w.pt is not None:
+            w.pt.h = h / 8
+        cfg, self.cfg = self.cfg, self.cfg.strict()
+        self.retraces += 1
+        reached = None
+        j = j0 + 1
+        try:
+            while j <= i:
+                pair, ep = self._walk(w, grid[j])
+                reached = reached or ep
+                record(j, pair)
+                if w.kind == "axis" and w.index is not None and pair is w.pt:
+                    count = self._index(pair)
+                    if count is not None and count != w.index:
+                        first = chk.seen.get(j)
+                        if first is None or abs(pair.omega - first) > 1e-6 * abs(pair.omega):
+                            raise ConvergenceError(
+                                f"the overdamped branch at xi = {self._si_xi(grid[j]):.6g} s "
+                                f"lost its identity: traced with smaller steps it is on "
+                                f"another branch too ({count} negative eigenvalues of Q "
+                                f"below it, not {w.index})")
+                        w.index = count  # the same pair with smaller steps: a crossing
+                j += 1
+        except ConvergenceError:
+            for k in range(j, i + 1):  # the first pass's pairs from here on are not kept
+                record(k, None)
+            raise
+        finally:
+            self.cfg = cfg
+        w.check = _Check(self._snapshot(w, i))
+        return reached
 
     # ================================================================ trace
     def trace(self, omega0, x0, grid) -> BranchResult:
@@ -1170,6 +1345,7 @@ class ModeTracer:
         res = BranchResult(omega=np.full(n_xi, nan), eta=np.full(n_xi, np.nan),
                       partner=np.full(n_xi, nan), partner_eta=np.full(n_xi, np.nan))
         steps0, fall0, folds0 = self.steps, self.fallbacks, self.folds
+        checks0, retraces0 = self.checks, self.retraces
         self.fam.select("main")
         # one path basis per traced mode, for the mode and its partner branch
         self._basis = None if self.fam.kind == "dense" else \
@@ -1177,10 +1353,19 @@ class ModeTracer:
         main = _Walker("complex", +1, self._start(omega0, np.asarray(x0, complex)))
         partner = None
         going = {"branch": True, "partner": True}
+
+        def record_main(j, pair):
+            res.omega[j] = nan if pair is None else main.value(pair)
+            res.eta[j] = np.nan if pair is None else pair.eta
+
+        def record_partner(j, pair):
+            res.partner[j] = nan if pair is None else partner.value(pair)
+            res.partner_eta[j] = np.nan if pair is None else pair.eta
+
         for i, g in enumerate(grid):
             if going["branch"]:
                 try:
-                    pair, ep = self._walk(main, g)
+                    ep = self._advance(main, grid, i, record_main)
                 except ConvergenceError as exc:
                     if main.passed is None:
                         raise  # before xi_c: the mode itself is lost
@@ -1190,20 +1375,18 @@ class ModeTracer:
                         res.xi_c, res.omega_c = main.passed.xi, main.passed.omega
                         partner = _Walker("complex", -1, None, ep=main.passed, slot="partner")
                 else:
-                    res.omega[i], res.eta[i] = main.value(pair), pair.eta
                     if ep is not None and partner is None:
                         res.xi_c, res.omega_c = ep.xi, ep.omega
                         partner = _Walker("complex", -1, None, ep=ep, slot="partner")
             if partner is not None and going["partner"]:
                 try:
-                    pair, _ = self._walk(partner, g)
+                    self._advance(partner, grid, i, record_partner)
                 except ConvergenceError as exc:
                     self._ended(omega0, "partner", g, exc)
                     going["partner"] = False
-                else:
-                    res.partner[i], res.partner_eta[i] = partner.value(pair), pair.eta
         res.steps, res.fallbacks = self.steps - steps0, self.fallbacks - fall0
         res.exceptional_points = self.folds - folds0
+        res.checks, res.retraces = self.checks - checks0, self.retraces - retraces0
         return res
 
     def _ended(self, omega0, which, xi, exc):

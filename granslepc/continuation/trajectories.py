@@ -72,8 +72,10 @@ class Trajectories:
         or ``"matrix"`` (B given) for a QuadraticEigenproblem.
     work : dict or None
         Per column: ``factorizations``, ``solves`` (linear solves), ``steps``
-        (continuation steps), ``fallbacks`` (eigensolver calls); None for an
-        object made by :meth:`from_arrays`. Not part of equality.
+        (continuation steps), ``fallbacks`` (eigensolver calls), ``checks``
+        (inertia counts of the overdamped branches' identity check), ``retraces``
+        (grid intervals traced again after a failed check); None for an object
+        made by :meth:`from_arrays`. Not part of equality.
 
     Notes
     -----
