@@ -465,6 +465,7 @@ def test_mpi_distributed_and_split_equal_serial(comm):
     for method, groups in (("mumps", 1), ("mumps", comm.size), ("dense", comm.size)):
         tr = trace_modes(model, xi, start=starts, method=method, groups=groups)
         _assert_same_trajectories(tr, serial, 1e-10)
+        assert np.all(tr.work["checks"] > 0)  # the overdamped branches' identity counts
         for other in comm.allgather(tr.to_arrays()):
             assert Trajectories.from_arrays(other) == Trajectories.from_arrays(tr.to_arrays())
 
@@ -523,7 +524,10 @@ def test_a_branch_lost_past_xi_c_ends_with_nan_and_a_warning(monkeypatch, which)
     lost_ref, kept_ref = (ref.omega, ref.partner) if which == "main" \
         else (ref.partner, ref.omega)
     assert np.isfinite(lost_ref[-3:]).all() and np.isnan(lost[-3:]).all()
-    np.testing.assert_array_equal(lost[:-3], lost_ref[:-3])
+    # the intervals since the branch's last identity check were traced again (smaller
+    # steps) before it was given up: the same eigenvalues, to the accuracy of the path
+    assert tr.work["retraces"][0] >= 1
+    np.testing.assert_allclose(lost[:-3], lost_ref[:-3], rtol=PATH_RTOL)
     np.testing.assert_array_equal(kept, kept_ref)
 
 
@@ -593,36 +597,43 @@ def test_decoupled_branches_cross_on_the_axis():
         assert list(tr.work["retraces"]) == [1, 1]
 
 
-def _other_axis_pair(tracer, pair, side):
-    """The eigenpair of the tracer's family on the imaginary axis nearest ``pair`` but for
-    it, above (side +1) or below (-1) it in s = -Im w, by scipy's dense companion solve."""
-    fam = tracer.fam
-    n, xi = fam.n, pair.xi
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-fam.Kd, -xi * fam.Cd]])
-    E = np.block([[np.eye(n), np.zeros((n, n))], [np.zeros((n, n)), fam.Md]])
+def _other_axis_pair(tracer, mats, pair, side):
+    """The eigenpair of ``mats`` = (M, C, K) (the tracer's family, dense) on the imaginary
+    axis nearest ``pair`` but for it, above (side +1) or below (-1) it in s = -Im w, by
+    scipy's dense companion solve; as the tracer's pair (local rows)."""
+    M, C, K = mats
+    n, xi = M.shape[0], pair.xi
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-K, -xi * C]])
+    E = np.block([[np.eye(n), np.zeros((n, n))], [np.zeros((n, n)), M]])
     lam, V = sla.eig(A, E)
     w = 1j * lam
     s, s0 = -w.imag, -pair.omega.imag
     ok = (np.abs(w.real) <= 1e-9 * np.abs(w)) & (side * (s - s0) > 1e-6 * s0)
     j = np.flatnonzero(ok)[np.argmin(np.abs(s[ok] - s0))]
-    return tracer._evaluate(xi, V[:n, j].real.astype(complex), 1j * w[j].imag, axis=True)
+    x = tracer.fam.local(V[:n, j].real.astype(complex))
+    return tracer._evaluate(xi, x, 1j * w[j].imag, axis=True)
 
 
-def _inject_jumps(monkeypatch, xi_at, sides):
+def _inject_jumps(monkeypatch, model, xi_at, sides, stall_at=None):
     """Put the traced branch (slot 'main') onto another axis branch at xi_at: on the first
-    pass onto the one on ``sides[0]``, on a strict retrace onto ``sides[1]`` (None: not)."""
+    pass onto the one on ``sides[0]``, on a strict retrace onto ``sides[1]`` (None: not).
+    ``stall_at``: the first pass also fails there (ConvergenceError)."""
     from granslepc.continuation import tracer as tracer_module
+    from granslepc.errors import ConvergenceError
 
+    mats = tuple(A.toarray() for A in model.with_xi(model.time_unit).to_scipy())
     walk = tracer_module.ModeTracer._walk
     made = []
 
     def jumping(self, w, g):
-        pair, ep = walk(self, w, g)
         strict = self.cfg.neighbour_every == 1
+        if w.slot == "main" and not strict and g == stall_at:
+            raise ConvergenceError("made to fail by the test")
+        pair, ep = walk(self, w, g)
         side = sides[1] if strict else sides[0]
         if w.slot == "main" and w.kind == "axis" and g == xi_at and side is not None \
                 and len(made) < 1 + strict:
-            w.pt, w.prev = _other_axis_pair(self, pair, side), None
+            w.pt, w.prev = _other_axis_pair(self, mats, pair, side), None
             made.append(w.pt.omega)
             return w.pt, ep
         return pair, ep
@@ -631,18 +642,22 @@ def _inject_jumps(monkeypatch, xi_at, sides):
     return made
 
 
-def test_a_jump_on_the_axis_is_caught_and_traced_again(monkeypatch):
+@pytest.mark.parametrize(("method", "stall"), [("dense", False), ("mumps", False),
+                                               ("dense", True)])
+def test_a_jump_on_the_axis_is_caught_and_traced_again(monkeypatch, method, stall):
     """A slow branch put onto the neighbouring axis eigenvalue (what a long step through a
-    crowd of overdamped branches does) is caught by the inertia count and the intervals
-    since the last check are traced again: the trajectory is the undisturbed one."""
+    crowd of overdamped branches does) is caught by the inertia count, and the intervals
+    since the last check are traced again: the trajectory is the undisturbed one. Also
+    when the branch is lost (a stall) on the wrong branch before the next check."""
     model = _model(14, "slip", "contact")
     w0, _ = _undamped(14, "slip")
     xi = np.linspace(0.0, 3 * 2 / w0[0], 25)
-    ref = trace_modes(model, xi, start=[w0[0]], method="dense")
+    ref = trace_modes(model, xi, start=[w0[0]], method=method)
     at = 17
     assert ref.xi_c[0] < xi[at - 3] and ref.work["retraces"][0] == 0
-    made = _inject_jumps(monkeypatch, xi[at] / model.time_unit, (+1, None))
-    tr = trace_modes(model, xi, start=[w0[0]], method="dense")
+    stall_at = xi[at + 1] / model.time_unit if stall else None
+    made = _inject_jumps(monkeypatch, model, xi[at] / model.time_unit, (+1, None), stall_at)
+    tr = trace_modes(model, xi, start=[w0[0]], method=method)
     assert len(made) == 1 and abs(made[0] * model.frequency_unit - ref.omega[at, 0]) > \
         1e-6 * abs(ref.omega[at, 0])  # it was put on another eigenvalue
     assert tr.work["retraces"][0] == 1
@@ -659,7 +674,7 @@ def test_a_branch_the_retrace_cannot_keep_ends_with_nan(monkeypatch):
     xi = np.linspace(0.0, 3 * 2 / w0[0], 25)
     ref = trace_modes(model, xi, start=[w0[0]], method="dense")
     at = 17
-    made = _inject_jumps(monkeypatch, xi[at] / model.time_unit, (+1, -1))
+    made = _inject_jumps(monkeypatch, model, xi[at] / model.time_unit, (+1, -1))
     with pytest.warns(ContinuationWarning, match="lost its identity"):
         tr = trace_modes(model, xi, start=[w0[0]], method="dense")
     assert len(made) == 2

@@ -187,21 +187,25 @@ def _counts_case():
 def test_inertia_of_q_matches_eigvalsh(which):
     """negatives(s, xi), the identity count of the overdamped branches, equals the number
     of negative eigenvalues of Q(s, xi) that numpy's eigvalsh gives."""
+    from granslepc.continuation.operators import sparse_negatives
+
     (M, C, K), points = _counts_case()
     fam = dict(zip(("sparse", "dense"), _families(M, C, K), strict=True))[which]
     assert [fam.negatives(s, xi) for s, xi, _ in points] == [c for _, _, c in points]
     fam.destroy()
+    if which == "sparse":  # and the sparse LDL^T gave them (no dense fallback)
+        assert all(sparse_negatives((-s * s * M + s * xi * C - K).tocsc()) == c
+                   for s, xi, c in points)
 
 
 @pytest.mark.mpi
 def test_inertia_of_q_on_two_ranks(comm):
-    """The distributed family's count (gathered on rank 0) is the same on every rank and
-    equals eigvalsh's."""
+    """The distributed family's count (rows gathered on rank 0, the count sent to every
+    rank) equals eigvalsh's on every rank."""
     (M, C, K), points = _counts_case()
     sparse, _ = _families(M, C, K)
-    got = [sparse.negatives(s, xi) for s, xi, _ in points]
-    assert got == [c for _, _, c in points]
-    assert comm.allgather(got) == [got] * comm.size
+    assert comm.size == 1 or sparse.rows != (0, sparse.n)  # distributed on > 1 rank
+    assert [sparse.negatives(s, xi) for s, xi, _ in points] == [c for _, _, c in points]
     sparse.destroy()
 
 

@@ -483,25 +483,32 @@ class SparseFamily(_Family):
         if self._gathered is None:
             parts = self.mpi.gather((self._indptr, self._indices, *self._values), root=0)
             if self.mpi.rank == 0:
-                ptr = [parts[0][0]]
-                for p in parts[1:]:
-                    ptr.append(p[0][1:] + ptr[-1][-1])
+                ptr, off = [np.zeros(1, np.int64)], 0
+                for p in parts:  # a rank may own no rows (indptr [0])
+                    ptr.append(np.asarray(p[0][1:], np.int64) + off)
+                    off += int(p[0][-1])
                 self._gathered = (np.concatenate(ptr), *(np.concatenate([p[i] for p in parts])
                                                        for i in range(1, 5)))
             else:
                 self._gathered = ()
-        count = None
+        count, why = None, None
         if self.mpi.rank == 0:
-            ptr, ind, m, c, k = self._gathered
-            # Q is symmetric: its CSR arrays are also those of its CSC form
-            Q = sp.csc_matrix(((-s * s) * m + (s * xi) * c - k, ind, ptr), shape=(self.n, self.n))
-            count = sparse_negatives(Q)
-            if count is None and self.n <= DENSE_MAX:
-                count = dense_negatives(Q.toarray())
-        count = self.mpi.bcast(count, root=0)
+            try:
+                ptr, ind, m, c, k = self._gathered
+                # Q is symmetric: its CSR arrays are also those of its CSC form
+                Q = sp.csc_matrix(((-s * s) * m + (s * xi) * c - k, ind, ptr),
+                                  shape=(self.n, self.n))
+                count = sparse_negatives(Q)
+                if count is None and self.n <= DENSE_MAX:
+                    count = dense_negatives(Q.toarray())
+                elif count is None:
+                    why = (f"the sparse LDL^T needed a pivot off the diagonal and n = "
+                           f"{self.n} > {DENSE_MAX}")
+            except Exception as exc:  # noqa: BLE001 -- every rank must hear of it
+                count, why = None, f"{type(exc).__name__}: {exc}"
+        count, why = self.mpi.bcast((count, why), root=0)
         if count is None:
-            raise SolveFailure(f"no inertia of Q(s = {s:.6g}): the sparse LDL^T needed a "
-                               f"pivot off the diagonal and n = {self.n} > {DENSE_MAX}")
+            raise SolveFailure(f"no inertia of Q(s = {s:.6g}): {why}")
         return count
 
     def qep(self, xi) -> QuadraticEigenproblem:

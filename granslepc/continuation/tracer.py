@@ -164,10 +164,10 @@ class TraceSettings:
         The neighbour estimate is renewed after a step with a new
         factorization, and at least every this many steps.
     axis_index : bool
-        Check the identity of every overdamped branch at every grid point by
-        the inertia of ``Q(s, xi)`` just below it (one real sparse LDL^T each;
-        see the module docstring), and redo an interval that fails with
-        :meth:`strict` settings.
+        Check the identity of every overdamped branch at grid points by the
+        inertia of ``Q(s, xi)`` just below it (one real sparse LDL^T each; see
+        ``ModeTracer._advance``), and trace the intervals since the last passed
+        check again with :meth:`strict` settings when one fails.
     """
 
     eta_target: float
@@ -375,7 +375,7 @@ class _Check:
     stride: int = 1  # grid intervals between checks
     pending: int = 0  # grid intervals since the last check
     seen: dict = dataclasses.field(default_factory=dict)  # grid index -> omega, unchecked
-    last: tuple | None = None  # (the last unchecked axis pair, the branch's count then)
+    last: tuple | None = None  # the last unchecked axis pair, the branch's count, the gap
 
 
 @dataclass
@@ -547,7 +547,7 @@ class ModeTracer:
         self.fallbacks = 0
         self.folds = 0
         self.checks = 0  # inertia counts of the axis identity check
-        self.retraces = 0  # grid intervals traced again after a failed check
+        self.retraces = 0  # failed checks (and branches lost on the axis) traced again
 
     # ================================================================ pairs
     def _evaluate(self, xi, x, guess, axis=False, fixed=False) -> _Point:
@@ -1178,9 +1178,13 @@ class ModeTracer:
                         break
                     w.pt = rung
                 # the branch's identity on the axis, from a pair the expansion vouches for
-                # (its distance to the other branch there is 2 beta sqrt(d))
-                w.index = self._index(w.pt, 2 * ep.beta * math.sqrt(d)) \
-                    if w.kind == "axis" and self.cfg.axis_index else None
+                # (its distance to the other branch there is 2 beta sqrt(xi - xi_e))
+                w.index = None
+                if w.kind == "axis" and self.cfg.axis_index:
+                    w.index = self._index(w.pt, 2 * ep.beta * math.sqrt(w.pt.xi - ep.xi))
+                    if w.index is None:
+                        log.info("identity count unresolved where the branch enters the "
+                                 "axis at xi = %.6g; taken at a later grid point", w.pt.xi)
                 continue
             if w.pt.xi >= g:
                 return w.pt, reached
@@ -1207,9 +1211,10 @@ class ModeTracer:
     def _index(self, pt: _Point, gap=np.inf):
         """Negatives of ``Q(s - e, xi)`` for the axis pair ``pt`` (w = -i s); None if unresolved.
 
-        ``e`` lies between the pair's error bound (16 ``|r| / |x^T P' x|``) and a quarter
-        of the distance to the nearest other eigenvalue (``gap``, or the estimated
-        neighbour's), at most ``1e-7 s``.
+        ``e`` is ``1e-7 s``, or a quarter of the distance to the nearest other
+        eigenvalue (``gap``, or the estimated neighbour's) if that is less, but at
+        least 16 times the pair's error bound ``|r| / |x^T P' x|``; unresolved when that
+        is not below half the distance.
         """
         s = -pt.omega.imag
         if pt.nb is not None:
@@ -1223,8 +1228,14 @@ class ModeTracer:
         try:
             return self.fam.negatives(s - e, pt.xi)
         except SolveFailure as exc:
-            log.info("no identity check at xi = %.6g: %s", pt.xi, exc)
+            log.info("no identity count at xi = %.6g: %s", pt.xi, exc)
             return None
+
+    @staticmethod
+    def _gap(w: _Walker, pt: _Point) -> float:
+        """Distance from pt to the other branch of the exceptional point ahead (inf if none)."""
+        ep = w.ep
+        return 2 * ep.beta * math.sqrt(abs(ep.xi - pt.xi)) if ep is not None else np.inf
 
     def _snapshot(self, w: _Walker, i):
         """The walker's state at grid point i, from which an interval can be traced again."""
@@ -1235,76 +1246,111 @@ class ModeTracer:
 
         ``record(j, pair)`` stores the pair of grid point j (``pair`` None: NaN); it is
         called for i, and again for the grid points a retrace settles anew. Returns
-        the exceptional point :meth:`_walk` reports.
+        the exceptional point that took the branch to the axis in this call, if any.
 
         On the axis the pairs of a branch are the zeros of ``det Q(s, xi)``, Q real
         symmetric, and the number of negative eigenvalues of Q just below the
-        branch's s (:meth:`_index`) stays the same as xi moves: it changes only where
-        a zero of det Q crosses the branch, and two zeros of a real symmetric family
-        with one parameter do not cross unless the modes are decoupled (they repel,
-        or meet at an exceptional point, which the branch passes explicitly). A grid
-        pair whose count differs from the branch's has jumped onto another branch.
-        The count is taken at the first grid point on the axis and then at grid
-        points ``stride`` apart, the stride doubling after each check passed, up to
-        ``CHECK_STRIDE``, and at the last grid point. When a check fails, the
-        intervals since the last check passed are traced again with
-        :meth:`TraceSettings.strict` settings, checking every grid point. A pair
-        with the right count is taken; a pair with another count that equals the
-        first pass's (the zeros did cross: decoupled modes, which the MAC tells
-        apart) makes that count the branch's; otherwise the branch ends there
-        (ConvergenceError).
+        branch's s (:meth:`_index`) stays the same as xi moves, unless another zero
+        of det Q passes the branch. Two zeros of the same kind (both rising or both
+        falling with xi) of a coupled family repel instead of crossing; two of
+        opposite kinds meet at an exceptional point, leave the axis as a complex pair
+        and come back to it at a second one: when that excursion is shorter than
+        the steps, the branch steps over it, as if they had crossed (which is what
+        the exceptional-point rule makes of it too). Decoupled modes cross exactly.
+        So a count that changed means a jump onto another branch, or such a
+        crossing, and the two are told apart by tracing again with smaller steps.
+
+        The count is taken where the branch enters the axis (:meth:`_walk`), then
+        at grid points ``stride`` apart, the stride doubling after each passed
+        check up to ``CHECK_STRIDE``, and at the last grid point, and before the
+        branch leaves the axis. A failed check, or a branch lost on the axis between
+        checks, traces the intervals since the last passed check again
+        (:meth:`_retrace`).
         """
         if w.check is None:  # a new walker: an interval is traced again from its start
             w.check = _Check(self._snapshot(w, i - 1))
-        pair, ep = self._walk(w, grid[i])
-        record(i, pair)
         chk = w.check
-        if not (self.cfg.axis_index and w.kind == "axis" and w.index is not None
-                and pair is w.pt):
+        axis = self.cfg.axis_index and w.kind == "axis" and w.index is not None
+        try:
+            pair, ep = self._walk(w, grid[i])
+        except ConvergenceError:
+            if not axis:
+                raise
+            log.info("the overdamped branch was lost before xi = %.6g: traced again "
+                     "from the last check", grid[i])
+            return self._retrace(w, grid, i, record)
+        record(i, pair)
+        if self.cfg.axis_index and w.kind == "axis" and w.index is None and pair is w.pt:
+            w.index = self._index(pair, self._gap(w, pair))  # entered unresolved
+            if w.index is not None:
+                w.check = _Check(self._snapshot(w, i))
+            return ep
+        if not (self.cfg.axis_index and w.kind == "axis" and pair is w.pt):
             if chk.last is not None:  # it left the axis: its last pair there is checked
-                return self._settle(w, grid, i, record, *chk.last) or ep
+                last, index, gap = chk.last
+                count = self._index(last, gap)
+                if count is not None and count != index:
+                    return self._retrace(w, grid, i, record, (last, count, index))
             w.check = _Check(self._snapshot(w, i))  # nothing to check: start again here
             return ep
         chk.seen[i] = pair.omega
-        chk.last = (pair, w.index)
+        chk.last = (pair, w.index, self._gap(w, pair))
         chk.pending += 1
-        if chk.pending >= chk.stride or i == len(grid) - 1:
-            ep = self._settle(w, grid, i, record, pair, w.index) or ep
+        if chk.pending < chk.stride and i < len(grid) - 1:
+            return ep
+        count = self._index(pair, self._gap(w, pair))
+        if count is None:  # unresolved: not a pass; the next grid point tries again
+            chk.pending = chk.stride - 1
+            return ep
+        if count != w.index:
+            return self._retrace(w, grid, i, record, (pair, count, w.index))
+        w.check = _Check(self._snapshot(w, i), stride=min(2 * chk.stride, CHECK_STRIDE))
         return ep
 
-    def _settle(self, w: _Walker, grid, i, record, pair, index):
-        """Check an axis pair of the branch, whose count should be ``index``.
+    def _retrace(self, w: _Walker, grid, i, record, failed=None):
+        """Trace the grid intervals since the last passed check again, to grid point i.
 
-        The walker is at grid point i. On failure the intervals since the last check
-        are traced again (see :meth:`_advance`).
+        From the walker's state there, with a new factorization and neighbour
+        estimate at its pair and :meth:`TraceSettings.strict` settings, checking the
+        count at every grid point. ``failed``: (pair, its count, the branch's) of the
+        failed check (None: the branch was lost). A pair whose count differs again is
+        taken as a crossing if it is the pair of the first pass (the count then
+        changes to its); otherwise the branch ends there (ConvergenceError, the grid
+        points from there to i NaN). Returns the exceptional point that took the
+        branch to the axis in this interval, if any.
         """
-        chk = w.check
-        count = self._index(pair)
-        if count is None or count == index:
-            w.check = _Check(self._snapshot(w, i), stride=min(2 * chk.stride, CHECK_STRIDE))
-            return None
-        j0, saved, h = chk.snap
-        log.info("identity check at xi = %.6g: %d negatives, the branch has %d; the grid "
-                 "intervals from xi = %.6g are traced again", pair.xi, count, index,
-                 grid[max(j0, 0)])
-        for f in dataclasses.fields(w):  # back to grid point j0
-            if f.name != "check":
+        j0, saved, h = w.check.snap
+        if failed is not None:
+            pair, count, index = failed
+            log.info("identity check at xi = %.6g: %d negatives, the branch has %d; the "
+                     "grid intervals from xi = %.6g are traced again", pair.xi, count, index,
+                     grid[max(j0, 0)])
+        seen = w.check.seen
+        for f in dataclasses.fields(w):  # back to grid point j0 (xi_c, once passed, stays)
+            if f.name not in ("check", "passed") or getattr(w, f.name) is None:
                 setattr(w, f.name, getattr(saved, f.name))
-        if w.pt is not None:
-            w.pt.h = h / 8
-        cfg, self.cfg = self.cfg, self.cfg.strict()
         self.retraces += 1
+        cfg, self.cfg = self.cfg, self.cfg.strict()
         reached = None
         j = j0 + 1
         try:
+            if w.pt is not None:  # a factorization and a neighbour estimate at its pair
+                w.pt.h = h / 8
+                self.fam.select(w.slot)
+                self._factor(w.pt.omega * (1 + 1e-8), w.pt.xi)
+                if self._basis is not None:
+                    self._basis.restart((w.pt.x, *w.pt.older))
+                w.pt.nb, w.pt.nb_age = self._neighbour(w.pt, None), 0
             while j <= i:
                 pair, ep = self._walk(w, grid[j])
                 reached = reached or ep
                 record(j, pair)
-                if w.kind == "axis" and w.index is not None and pair is w.pt:
-                    count = self._index(pair)
+                if w.kind == "axis" and pair is w.pt and w.index is None:
+                    w.index = self._index(pair, self._gap(w, pair))
+                elif w.kind == "axis" and pair is w.pt:
+                    count = self._index(pair, self._gap(w, pair))
                     if count is not None and count != w.index:
-                        first = chk.seen.get(j)
+                        first = seen.get(j)
                         if first is None or abs(pair.omega - first) > 1e-6 * abs(pair.omega):
                             raise ConvergenceError(
                                 f"the overdamped branch at xi = {self._si_xi(grid[j]):.6g} s "
