@@ -79,13 +79,15 @@ Identity on the axis
     frictional packing's highest modes do this at the default step sizes). But
     there Q(s, xi) is real symmetric, and by Sylvester's law of inertia the number
     of its negative eigenvalues just below the branch's s (an LDL^T,
-    ``negatives`` of the family) changes only where another zero of det Q crosses
-    the branch, which a coupled real symmetric family with one parameter does not
-    do (its zeros repel, or meet at an exceptional point, which is passed
-    explicitly). The count, taken where the branch enters the axis, is checked at
-    grid points (:meth:`ModeTracer._advance`); a failed check traces the
-    intervals since the last passed one again with small steps. Decoupled modes,
-    whose zeros do cross, give the same pair again, and the new count is kept.
+    ``negatives`` of the family) changes only where another zero of det Q passes
+    the branch. In a coupled family zeros of the same kind (both rising or both
+    falling with xi) repel; zeros of opposite kinds meet at an exceptional point
+    and come back to the axis at a second one, an excursion the steps may pass
+    over as if they had crossed; decoupled modes cross exactly. The count, taken
+    where the branch enters the axis, is checked at grid points
+    (:meth:`ModeTracer._advance`); a failed check traces the intervals since the
+    last passed one again with small steps. A crossing gives the same pair again,
+    and the new count is kept; a jump does not.
 """
 
 from __future__ import annotations
