@@ -642,22 +642,41 @@ def _inject_jumps(monkeypatch, model, xi_at, sides, stall_at=None):
     return made
 
 
-@pytest.mark.parametrize(("method", "stall"), [("dense", False), ("mumps", False),
-                                               ("dense", True)])
-def test_a_jump_on_the_axis_is_caught_and_traced_again(monkeypatch, method, stall):
+@pytest.mark.parametrize(("method", "case"), [("dense", "jump"), ("mumps", "jump"),
+                                              ("dense", "stall"), ("dense", "unresolved")])
+def test_a_jump_on_the_axis_is_caught_and_traced_again(monkeypatch, method, case):
     """A slow branch put onto the neighbouring axis eigenvalue (what a long step through a
     crowd of overdamped branches does) is caught by the inertia count, and the intervals
     since the last check are traced again: the trajectory is the undisturbed one. Also
-    when the branch is lost (a stall) on the wrong branch before the next check."""
+    when the branch is lost (a stall) on the wrong branch before the next check, and when
+    the counts after the jump cannot be resolved until the last grid point (an unresolved
+    count is not a pass: the last one catches the jump)."""
+    from granslepc.continuation import tracer as tracer_module
+
     model = _model(14, "slip", "contact")
     w0, _ = _undamped(14, "slip")
     xi = np.linspace(0.0, 3 * 2 / w0[0], 25)
     ref = trace_modes(model, xi, start=[w0[0]], method=method)
     at = 17
     assert ref.xi_c[0] < xi[at - 3] and ref.work["retraces"][0] == 0
-    stall_at = xi[at + 1] / model.time_unit if stall else None
+    stall_at = xi[at + 1] / model.time_unit if case == "stall" else None
     made = _inject_jumps(monkeypatch, model, xi[at] / model.time_unit, (+1, None), stall_at)
+    if case == "unresolved":
+        index = tracer_module.ModeTracer._index
+        blind = xi[at:-1] / model.time_unit  # from the jump to before the last grid point
+        unresolved = []
+
+        def blinded(self, pt, gap=np.inf):
+            first_pass = self.cfg.neighbour_every != 1
+            if first_pass and np.any(np.abs(blind - pt.xi) <= 1e-12 * blind):
+                unresolved.append(pt.xi)
+                return None
+            return index(self, pt, gap)
+
+        monkeypatch.setattr(tracer_module.ModeTracer, "_index", blinded)
     tr = trace_modes(model, xi, start=[w0[0]], method=method)
+    if case == "unresolved":
+        assert unresolved  # a scheduled check after the jump was unresolved
     assert len(made) == 1 and abs(made[0] * model.frequency_unit - ref.omega[at, 0]) > \
         1e-6 * abs(ref.omega[at, 0])  # it was put on another eigenvalue
     assert tr.work["retraces"][0] == 1
