@@ -29,18 +29,23 @@ def rayleigh_root(m, b, k, guess):  # pragma: no cover (compiled)
 
     The root of larger modulus comes from the sign that does not cancel, the
     other from the product of the roots, ``-k / m``: a slow overdamped root is
-    tiny beside ``b / m`` and the textbook formula would lose its digits. Where
-    the quadratic term is negligible at the guess (``|m| |guess|^2 <= 1e-8`` of
-    the sum of the three terms' moduli) there is no root to take and ``guess``
-    is returned; so it is when every coefficient vanishes, and for ``b = k = 0``
-    (a double root at 0, which ``np.roots`` would give).
+    tiny beside ``b / m`` and the textbook formula would lose its digits; it stays
+    exact to roundoff however heavy the damping (``|m z^2|`` far below ``|b z|``).
+    For ``m = 0`` the equation is linear, with the one root ``k / (i b)``.
+
+    ``guess`` is returned where the constant term alone matters at the guess
+    (``|m| |guess|^2 + |b| |guess| <= 1e-8 |k|``): there is no root near it to take
+    (a zero mode, whose ``k`` is roundoff and whose root would be ``sqrt(k / m)``,
+    roundoff's square root); so it is when every coefficient vanishes, and for
+    ``b = k = 0`` (a double root at 0, which ``np.roots`` would give).
 
     Parameters are complex scalars (pass ``complex(...)``: one compiled signature).
     """
-    am = abs(m) * abs(guess) ** 2
-    scale = am + abs(b) * abs(guess) + abs(k)
-    if scale == 0 or am <= 1e-8 * scale:
+    near = abs(m) * abs(guess) ** 2 + abs(b) * abs(guess)
+    if near <= 1e-8 * abs(k) or (near == 0 and k == 0):
         return guess
+    if m == 0:
+        return guess if b == 0 else k / (1j * b)
     ib = 1j * b
     disc = np.sqrt(ib * ib + 4 * m * k)
     q = -0.5 * (ib + disc if abs(ib + disc) >= abs(ib - disc) else ib - disc)

@@ -713,3 +713,25 @@ def test_identity_check_can_be_switched_off():
     off = trace_modes(model, xi, start=[w0[0]], method="dense", settings={"axis_index": False})
     assert on.work["checks"][0] > 0 and off.work["checks"][0] == 0
     _assert_same_trajectories(off, on, 0.0)
+
+
+@pytest.mark.parametrize("method", ["dense", "mumps"])
+def test_heavy_damping_far_past_xi_c(method):
+    """The commuting chain traced to 1e6 times the largest xi_c: the slow branch, whose
+    |w|^2 term is then 1e-12 of the damping term, is still the exact root to PATH_RTOL,
+    and no branch is lost (the slow root from the product of the roots, no cancellation)."""
+    M, C, K = _chain()
+    problem = QuadraticEigenproblem.from_matrices(M, C, K)
+    lam = np.linalg.eigvalsh(K.toarray())
+    w0 = np.sqrt(lam)
+    xi_c = 2 / w0**3
+    xi = np.concatenate([[0.0], np.geomspace(0.2 * xi_c.min(), 1e6 * xi_c.max(), 60)])
+    tr = trace_modes(problem, xi, start=w0, method=method)
+    for j, lj in enumerate(lam):
+        b = xi * lj * lj
+        r = np.sqrt((b * b - 4 * lj).astype(complex))
+        fast = -0.5j * (b + r)
+        over = xi > 1.01 * xi_c[j]
+        slow = -lj / fast[over]  # the product of the roots is -lj
+        assert np.max(np.abs(tr.omega[over, j] / slow - 1)) <= PATH_RTOL
+        assert np.max(np.abs(tr.partner[over, j] / fast[over] - 1)) <= PATH_RTOL

@@ -16,11 +16,10 @@ def _exact_axis_roots(m, b, k):
     return -1j * (b + d) / (2 * m), -1j * (2 * k) / (b + d)
 
 
-@pytest.mark.parametrize("b", [3.0, 1e2, 3e3])
+@pytest.mark.parametrize("b", [3.0, 1e2, 3e3, 1e6, 1e12])
 def test_both_overdamped_roots_to_a_few_eps(b):
-    """The slow root is about k / b, far below b / m: still to a few eps relative. (Far
-    beyond, where m |z|^2 falls below 1e-8 of the other terms at the guess, the guard of
-    the next test takes over: b = 3e3 here stays 12x above it.)"""
+    """The slow root is about k / b, far below b / m: still to a few eps relative, however
+    heavy the damping (at b = 1e12, m |z|^2 is 1e-24 of b |z| at the slow root)."""
     m, k = 1.0, 2.0
     fast, slow = _exact_axis_roots(m, b, k)
     got_fast = rayleigh_root(complex(m), complex(b), complex(k), complex(fast * 1.1))
@@ -44,7 +43,17 @@ def test_complex_roots_nearest_the_guess():
     assert abs(z - 1.4) < abs(other - 1.4)
 
 
-def test_no_quadratic_term_returns_the_guess():
-    """x^T M x = 0 (or every coefficient 0): there is no quadratic root to take."""
-    assert rayleigh_root(0j, 1 + 0j, 2 + 0j, 0.5 + 0.5j) == 0.5 + 0.5j
+def test_no_quadratic_term():
+    """x^T M x = 0: the equation is linear, i b z - k = 0, with its one root; with b = 0 too
+    there is no root to take (the guess is returned), as for every coefficient 0."""
+    z = rayleigh_root(0j, 1 + 0j, 2 + 0j, 0.5 + 0.5j)
+    assert abs(z - (-2j)) <= EPS * 2
+    assert rayleigh_root(0j, 0j, 2 + 0j, 0.5 + 0.5j) == 0.5 + 0.5j
     assert rayleigh_root(0j, 0j, 0j, 3 + 0j) == 3 + 0j
+
+
+def test_constant_term_alone_returns_the_guess():
+    """At a zero mode's guess (0, or roundoff) only k, itself roundoff, is left: no root is
+    taken (its square root would move a zero mode to sqrt(eps))."""
+    assert rayleigh_root(1 + 0j, 0j, 1e-16 + 0j, 1e-15 + 0j) == 1e-15 + 0j
+    assert rayleigh_root(1 + 0j, 1e-18 + 0j, 1e-16 + 0j, 0j) == 0j
