@@ -74,8 +74,9 @@ class Trajectories:
         Per column: ``factorizations``, ``solves`` (linear solves), ``steps``
         (continuation steps), ``fallbacks`` (eigensolver calls), ``checks``
         (inertia counts of the overdamped branches' identity check), ``retraces``
-        (grid intervals traced again after a failed check); None for an object
-        made by :meth:`from_arrays`. Not part of equality.
+        (failed checks, and branches lost on the axis, after which the grid
+        intervals since the last passed check were traced again); None for an
+        object made by :meth:`from_arrays`. Not part of equality.
 
     Notes
     -----
