@@ -735,3 +735,22 @@ def test_heavy_damping_far_past_xi_c(method):
         slow = -lj / fast[over]  # the product of the roots is -lj
         assert np.max(np.abs(tr.omega[over, j] / slow - 1)) <= PATH_RTOL
         assert np.max(np.abs(tr.partner[over, j] / fast[over] - 1)) <= PATH_RTOL
+
+
+def test_identity_check_of_a_large_problem_is_skipped_with_a_warning(monkeypatch):
+    """Above INERTIA_MAX unknowns the serial count is not taken: one ContinuationWarning
+    says so, no count is taken, and the branches are those of axis_index=False."""
+    from granslepc.continuation import tracer as tracer_module
+    from granslepc.errors import ContinuationWarning
+
+    model = _model(14, "slip", "contact")
+    w0, _ = _undamped(14, "slip")
+    xi = np.linspace(0.0, 3 * 2 / w0[0], 13)
+    off = trace_modes(model, xi, start=w0[[0, 1]], method="dense",
+                      settings={"axis_index": False})
+    monkeypatch.setattr(tracer_module, "INERTIA_MAX", 10)  # N = 14 has 42 unknowns
+    with pytest.warns(ContinuationWarning, match="not checked") as record:
+        tr = trace_modes(model, xi, start=w0[[0, 1]], method="dense")
+    assert sum("not checked" in str(r.message) for r in record) == 1
+    assert np.all(tr.work["checks"] == 0)
+    _assert_same_trajectories(tr, off, 0.0)

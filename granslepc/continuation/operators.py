@@ -43,6 +43,9 @@ __all__ = ["SparseFamily", "DenseFamily", "SolveFailure", "OPTIONS_PREFIX"]
 OPTIONS_PREFIX = "gs_trace_"
 #: Largest n counted densely when the sparse LDL^T of an inertia count cannot be used.
 DENSE_MAX = 8000
+#: Largest n whose inertia the continuation counts (a serial SuperLU LDL^T on rank 0: about
+#: 0.05 s at 2400 unknowns of the N = 400 frictional packing, 4.6 s at 3.2e4 of a 3D lattice).
+INERTIA_MAX = 50_000
 #: LU package: MUMPS pivots, and P(omega) near an eigenvalue is nearly singular
 #: and indefinite by design (PETSc's own LU does not pivot).
 LU_PACKAGE = "mumps"

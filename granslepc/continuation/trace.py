@@ -433,7 +433,9 @@ def trace_modes(family, xi, *, start, comm=None, tol=1e-10, method="auto", group
     factorizations of the paper's Fig. 4 scenario); the intervals since the
     last passed check are traced again with smaller steps when it fails
     (``work["checks"]``, ``work["retraces"]``), and a branch that cannot be
-    kept ends with NaN and a ContinuationWarning.
+    kept ends with NaN and a ContinuationWarning. Problems of more than
+    ``operators.INERTIA_MAX`` = 5e4 unknowns are not checked (the serial count's
+    time grows about as n^2); a ContinuationWarning says so.
 
     Raises
     ------

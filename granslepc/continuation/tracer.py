@@ -105,7 +105,7 @@ import scipy.linalg as sla
 from .._numba import ensure_cache
 from .._roots import rayleigh_root
 from ..errors import ContinuationWarning, ConvergenceError, InputError
-from .operators import OPTIONS_PREFIX, SolveFailure
+from .operators import INERTIA_MAX, OPTIONS_PREFIX, SolveFailure
 
 __all__ = ["TraceSettings", "ModeTracer", "BranchResult"]
 
@@ -169,7 +169,8 @@ class TraceSettings:
         Check the identity of every overdamped branch at grid points by the
         inertia of ``Q(s, xi)`` just below it (one real sparse LDL^T each; see
         ``ModeTracer._advance``), and trace the intervals since the last passed
-        check again with :meth:`strict` settings when one fails.
+        check again with :meth:`strict` settings when one fails. Problems of more
+        than ``operators.INERTIA_MAX`` unknowns are not checked (a warning says so).
     """
 
     eta_target: float
@@ -550,6 +551,7 @@ class ModeTracer:
         self.folds = 0
         self.checks = 0  # inertia counts of the axis identity check
         self.retraces = 0  # failed checks (and branches lost on the axis) traced again
+        self._size_warned = False
 
     # ================================================================ pairs
     def _evaluate(self, xi, x, guess, axis=False, fixed=False) -> _Point:
@@ -1182,7 +1184,7 @@ class ModeTracer:
                 # the branch's identity on the axis, from a pair the expansion vouches for
                 # (its distance to the other branch there is 2 beta sqrt(xi - xi_e))
                 w.index = None
-                if w.kind == "axis" and self.cfg.axis_index:
+                if w.kind == "axis" and self._checking:
                     w.index = self._index(w.pt, 2 * ep.beta * math.sqrt(w.pt.xi - ep.xi))
                     if w.index is None:
                         log.info("identity count unresolved where the branch enters the "
@@ -1210,6 +1212,27 @@ class ModeTracer:
                 w.ep = ep
 
     # ============================================================= identity
+    @property
+    def _checking(self) -> bool:
+        """Whether the identity of the overdamped branches is checked.
+
+        ``axis_index``, and a problem of at most ``INERTIA_MAX`` unknowns: a count is a
+        serial sparse LDL^T on rank 0, whose time grows about as n^2 (several seconds
+        at 3e4 unknowns); above that a ContinuationWarning says once that it is not.
+        """
+        if not self.cfg.axis_index:
+            return False
+        if self.fam.n > INERTIA_MAX:
+            if not self._size_warned:
+                self._size_warned = True
+                warnings.warn(
+                    f"the identity of the overdamped branches is not checked: the inertia "
+                    f"count (a serial sparse LDL^T) is limited to {INERTIA_MAX} unknowns, the "
+                    f"problem has {self.fam.n}; past xi_c, crowded overdamped branches may "
+                    "be traced onto a neighbour", ContinuationWarning, stacklevel=4)
+            return False
+        return True
+
     def _index(self, pt: _Point, gap=np.inf):
         """Negatives of ``Q(s - e, xi)`` for the axis pair ``pt`` (w = -i s); None if unresolved.
 
@@ -1272,7 +1295,7 @@ class ModeTracer:
         if w.check is None:  # a new walker: an interval is traced again from its start
             w.check = _Check(self._snapshot(w, i - 1))
         chk = w.check
-        axis = self.cfg.axis_index and w.kind == "axis" and w.index is not None
+        axis = w.kind == "axis" and w.index is not None and self._checking
         try:
             pair, ep = self._walk(w, grid[i])
         except ConvergenceError:
@@ -1282,12 +1305,12 @@ class ModeTracer:
                      "from the last check", grid[i])
             return self._retrace(w, grid, i, record)
         record(i, pair)
-        if self.cfg.axis_index and w.kind == "axis" and w.index is None and pair is w.pt:
+        if w.kind == "axis" and w.index is None and pair is w.pt and self._checking:
             w.index = self._index(pair, self._gap(w, pair))  # entered unresolved
             if w.index is not None:
                 w.check = _Check(self._snapshot(w, i))
             return ep
-        if not (self.cfg.axis_index and w.kind == "axis" and pair is w.pt):
+        if not (w.kind == "axis" and pair is w.pt and self._checking):
             if chk.last is not None:  # it left the axis: its last pair there is checked
                 last, index, gap = chk.last
                 count = self._index(last, gap)
