@@ -168,16 +168,23 @@ def _chain(n=8):
     return sp.identity(n, format="csr"), (T @ T).tocsr(), T
 
 
-@pytest.mark.parametrize("method", ["dense", "mumps"])
-def test_commuting_chain_exact(method):
-    """M = I, K = T, C = T^2: w^2 + i xi lam^2 w - lam = 0, xi_c = 2 / w0^3, w_c = -i w0."""
+def _chain_trace(method, top, n_xi):
+    """The chain traced from xi = 0 to ``top`` times its largest xi_c (n_xi geometric points
+    from 0.2 of the smallest): (tr, xi, lam, w0, xi_c) with the exact lam = eig(T), w0 and
+    xi_c = 2 / w0^3."""
     M, C, K = _chain()
     problem = QuadraticEigenproblem.from_matrices(M, C, K)
     lam = np.linalg.eigvalsh(K.toarray())
     w0 = np.sqrt(lam)
     xi_c = 2 / w0**3
-    xi = np.concatenate([[0.0], np.geomspace(0.2 * xi_c.min(), 1.5 * xi_c.max(), 40)])
-    tr = trace_modes(problem, xi, start=w0, method=method)
+    xi = np.concatenate([[0.0], np.geomspace(0.2 * xi_c.min(), top * xi_c.max(), n_xi)])
+    return trace_modes(problem, xi, start=w0, method=method), xi, lam, w0, xi_c
+
+
+@pytest.mark.parametrize("method", ["dense", "mumps"])
+def test_commuting_chain_exact(method):
+    """M = I, K = T, C = T^2: w^2 + i xi lam^2 w - lam = 0, xi_c = 2 / w0^3, w_c = -i w0."""
+    tr, xi, lam, w0, xi_c = _chain_trace(method, 1.5, 40)
     assert tr.damping_model == "matrix"
     np.testing.assert_allclose(tr.xi_c, xi_c, rtol=1e-10)
     np.testing.assert_allclose(tr.omega_c, -1j * w0, rtol=1e-10)
@@ -720,13 +727,7 @@ def test_heavy_damping_far_past_xi_c(method):
     """The commuting chain traced to 1e6 times the largest xi_c: the slow branch, whose
     |w|^2 term is then 1e-12 of the damping term, is still the exact root to PATH_RTOL,
     and no branch is lost (the slow root from the product of the roots, no cancellation)."""
-    M, C, K = _chain()
-    problem = QuadraticEigenproblem.from_matrices(M, C, K)
-    lam = np.linalg.eigvalsh(K.toarray())
-    w0 = np.sqrt(lam)
-    xi_c = 2 / w0**3
-    xi = np.concatenate([[0.0], np.geomspace(0.2 * xi_c.min(), 1e6 * xi_c.max(), 60)])
-    tr = trace_modes(problem, xi, start=w0, method=method)
+    tr, xi, lam, _, xi_c = _chain_trace(method, 1e6, 60)
     for j, lj in enumerate(lam):
         b = xi * lj * lj
         r = np.sqrt((b * b - 4 * lj).astype(complex))

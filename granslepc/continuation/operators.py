@@ -76,8 +76,8 @@ def dense_negatives(A) -> int:
     while i < n:
         if ipiv[i] < 0 and i + 1 < n:  # a 2 x 2 block in rows i, i + 1
             a, b, c = d[i], ldu[i + 1, i], d[i + 1]
-            det = a * c - b * b
-            neg += 1 if det < 0 else (2 if det > 0 and a + c < 0 else 0)
+            det = a * c - b * b  # < 0 for Bunch-Kaufman's pivots; the general rule anyway
+            neg += 1 if det < 0 else (2 if det > 0 and a + c < 0 else int(a + c < 0))
             i += 2
         else:
             neg += int(d[i] < 0)

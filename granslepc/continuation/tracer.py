@@ -1273,24 +1273,13 @@ class ModeTracer:
         called for i, and again for the grid points a retrace settles anew. Returns
         the exceptional point that took the branch to the axis in this call, if any.
 
-        On the axis the pairs of a branch are the zeros of ``det Q(s, xi)``, Q real
-        symmetric, and the number of negative eigenvalues of Q just below the
-        branch's s (:meth:`_index`) stays the same as xi moves, unless another zero
-        of det Q passes the branch. Two zeros of the same kind (both rising or both
-        falling with xi) of a coupled family repel instead of crossing; two of
-        opposite kinds meet at an exceptional point, leave the axis as a complex pair
-        and come back to it at a second one: when that excursion is shorter than
-        the steps, the branch steps over it, as if they had crossed (which is what
-        the exceptional-point rule makes of it too). Decoupled modes cross exactly.
-        So a count that changed means a jump onto another branch, or such a
-        crossing, and the two are told apart by tracing again with smaller steps.
-
-        The count is taken where the branch enters the axis (:meth:`_walk`), then
-        at grid points ``stride`` apart, the stride doubling after each passed
-        check up to ``CHECK_STRIDE``, and at the last grid point, and before the
-        branch leaves the axis. A failed check, or a branch lost on the axis between
-        checks, traces the intervals since the last passed check again
-        (:meth:`_retrace`).
+        Why the count (:meth:`_index`) identifies an axis branch, and when it may
+        change: the module docstring, "Identity on the axis". The count is taken
+        where the branch enters the axis (:meth:`_walk`), then at grid points
+        ``stride`` apart, the stride doubling after each passed check up to
+        ``CHECK_STRIDE``, at the last grid point, and before the branch leaves the
+        axis. A failed check, or a branch lost on the axis between checks, traces
+        the intervals since the last passed check again (:meth:`_retrace`).
         """
         if w.check is None:  # a new walker: an interval is traced again from its start
             w.check = _Check(self._snapshot(w, i - 1))
@@ -1318,12 +1307,13 @@ class ModeTracer:
                     return self._retrace(w, grid, i, record, (last, count, index))
             w.check = _Check(self._snapshot(w, i))  # nothing to check: start again here
             return ep
+        gap = self._gap(w, pair)
         chk.seen[i] = pair.omega
-        chk.last = (pair, w.index, self._gap(w, pair))
+        chk.last = (pair, w.index, gap)
         chk.pending += 1
         if chk.pending < chk.stride and i < len(grid) - 1:
             return ep
-        count = self._index(pair, self._gap(w, pair))
+        count = self._index(pair, gap)
         if count is None:  # unresolved: not a pass; the next grid point tries again
             chk.pending = chk.stride - 1
             return ep
