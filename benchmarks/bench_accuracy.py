@@ -61,17 +61,23 @@ def errors(ms, exact):
 
 
 def row(name, ms, exact=None, seconds=None):
-    err = "" if exact is None else f"{errors(ms, exact).max():9.1e}"
-    ratio = "" if exact is None else f"{(errors(ms, exact) / ms.error_bound).max():6.2f}"
+    err = ratio = at = ""
+    if exact is not None:
+        e = errors(ms, exact)
+        r = e / ms.error_bound
+        j = int(np.argmax(r))
+        # the mode where the bound is least honest: its error, in units of eps
+        err, ratio, at = f"{e.max():9.1e}", f"{r[j]:6.2f}", f"{e[j] / EPS:7.0f}"
     t = "" if seconds is None else f"{seconds:7.2f}"
     print(f"  {name:<22} {len(ms):5d} {ms.backward_error.max():9.1e} "
           f"{np.median(ms.backward_error):9.1e} {err:>9} {ms.error_bound.max():9.1e} "
-          f"{ratio:>6} {t:>7}")
+          f"{ratio:>6} {at:>7} {t:>7}")
 
 
 def header():
     print(f"  {'method':<22} {'modes':>5} {'max eta':>9} {'med eta':>9} {'max err':>9} "
-          f"{'max bound':>9} {'err/bd':>6} {'s':>7}")
+          f"{'max bound':>9} {'err/bd':>6} {'err/eps':>7} {'s':>7}")
+    print("  (err/bd: the largest ratio of error to bound; err/eps: that mode's error)")
 
 
 def timed(f):
