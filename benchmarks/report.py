@@ -162,8 +162,9 @@ def goals(results):
         worst = max(etas) if etas else float("nan")
         total = sum(r["seconds"] for r in pipe if r.get("seconds") is not None)
         stages = ", ".join(f"{r['stage']} {r['seconds']:.0f} s" for r in pipe)
-        out.append(f"- 1e5 grains under mpiexec -n 2: completed in {total / 60:.1f} min "
-                   f"({stages}); "
+        out.append(f"- 1e5 grains under mpiexec -n 2: completed, its stages taking "
+                   f"{total / 60:.1f} min together ({stages}; the worker's start-up, the synthetic "
+                   "packing and the problem's norms not counted); "
                    f"largest peak (both ranks) "
                    f"{peak:.1f} GiB (goal <= 24 GiB), largest backward error {worst:.1e} "
                    f"(goal <= 1e-10): {verdict(peak <= 24 and bool(etas) and worst <= 1e-10)}")
