@@ -177,8 +177,10 @@ def write(results, out: Path):
     """report.md (and its PNG plots) in ``out``."""
     m = results["machine"]
     lines = [f"# granslepc benchmarks{' (quick run)' if results.get('quick') else ''}", "",
-             f"`{results['command']}`, {m['date_utc']} UTC, commit {m['commit']}, "
-             f"{results['seconds'] / 60:.1f} min.", "",
+             f"`{results['command']}`, {m['date_utc']} UTC, commit {m['commit']}; "
+             f"{results['seconds'] / 60:.1f} min of runs in all"
+             + (" (this command and the additions below, parts run again included)"
+                if results.get("added") else "") + ".", "",
              f"Machine: {m['cores']} cores, {m['mem_total_gib']} GiB "
              f"({m['mem_available_gib']} GiB available at the start), load average "
              f"{m['load_1_5_15']} at the start; Python {m['python']}, numpy {m['numpy']}, "
