@@ -690,6 +690,49 @@ def test_a_jump_on_the_axis_is_caught_and_traced_again(monkeypatch, method, case
     _assert_same_trajectories(tr, ref, PATH_RTOL)
 
 
+def test_an_avoided_crossing_in_a_crowd_is_not_stepped_across():
+    """N = 14 frictional, contact damping: past xi_c the slow branch of the mode at
+    4.63e5 rad/s falls through a crowd of other slow branches, with avoided crossings
+    down to 1e-4 relative. Every traced axis value must keep the inertia of Q(s, xi)
+    just below it that the branch had where it entered the axis (zeros of one kind
+    repel: the count is constant along a branch), counted here by numpy's eigvalsh, and
+    the sparse path must give the dense path's values. On the sparse path the default
+    first pass steps across one crossing (its neighbour estimate, made about a
+    factorization several steps old, misses the near neighbour); the count catches
+    that, and the retrace, whose estimates are made about the pair itself
+    (``neighbour_fresh``), stays on the branch. With ``neighbour_fresh`` from the start
+    the branch is kept without the count."""
+    model = _model(14, "stick", "contact")
+    M, C, K = (A.toarray() for A in model.with_xi(model.time_unit).to_scipy())
+    fu, tu = model.frequency_unit, model.time_unit
+
+    def negatives(s, xi):  # s, xi in SI; Q in the model's units
+        return int(np.count_nonzero(np.linalg.eigvalsh(
+            -(s / fu) ** 2 * M + (s / fu) * (xi / tu) * C - K) < 0))
+
+    xi = np.linspace(0.0, 1.31 * 2.0329079796752954e-05, 40)[:8]
+    dense = trace_modes(model, xi, start=[463498.45778652], method="dense")
+    sparse = trace_modes(model, xi, start=[463498.45778652], method="mumps")
+    fresh = trace_modes(model, xi, start=[463498.45778652], method="mumps",
+                        settings={"neighbour_fresh": True, "axis_index": False})
+    xc, sc = dense.xi_c[0], -dense.omega_c[0].imag
+    assert xc < xi[-1]
+    # the count where the branch enters the axis: just below the slow one of the two
+    # roots near s_c at xi_c (1 + 1e-4) (2 % apart there), by scipy's companion solve
+    n, b = M.shape[0], xc * (1 + 1e-4) / tu
+    lam = sla.eigvals(np.block([[np.zeros((n, n)), np.eye(n)], [-K, -b * C]]),
+                      np.block([[np.eye(n), np.zeros((n, n))], [np.zeros((n, n)), M]]))
+    s_axis = -(1j * lam[np.abs(lam.imag) <= 1e-9 * np.abs(lam)]).imag * fu
+    pair = np.sort(s_axis[np.argsort(np.abs(s_axis - sc))[:2]])
+    assert pair[1] - pair[0] > 0.01 * sc and pair[0] < sc < pair[1]
+    entry = negatives(pair[0] * (1 - 1e-9), xc * (1 + 1e-4))
+    for tr in (dense, sparse, fresh):
+        for i in np.flatnonzero(xi > xc):
+            s = -tr.omega[i, 0].imag
+            assert tr.omega[i, 0].real == 0 and negatives(s * (1 - 1e-9), xi[i]) == entry
+        _assert_same_trajectories(tr, dense, PATH_RTOL)
+
+
 def test_a_branch_the_retrace_cannot_keep_ends_with_nan(monkeypatch):
     """If the retrace lands on another wrong branch than the first pass, the branch ends
     there with NaN and a warning; xi_c and the partner branch are kept."""

@@ -403,8 +403,9 @@ def trace_modes(family, xi, *, start, comm=None, tol=1e-10, method="auto", group
         :class:`granslepc.continuation.tracer.TraceSettings` other than
         ``eta_target`` (set by ``tol``). Smaller steps everywhere:
         ``{"predictor_tol": 1e-5, "gap_fraction": 0.1, "neighbour_every": 1,
-        "krylov": 6}`` (several times the work; the identity check of the
-        overdamped branches uses them where it has to trace an interval again).
+        "neighbour_fresh": True, "krylov": 6}`` (several times the work; the
+        identity check of the overdamped branches uses them where it has to trace
+        an interval again).
         ``{"axis_index": False}`` turns that check off.
 
     Returns

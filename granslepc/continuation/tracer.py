@@ -165,6 +165,13 @@ class TraceSettings:
     neighbour_every : int
         The neighbour estimate is renewed after a step with a new
         factorization, and at least every this many steps.
+    neighbour_fresh : bool
+        Make every neighbour estimate with a factorization at the pair itself
+        (one more factorization per estimate), not with the one in use, which
+        may be several steps old: shift-invert about an old shift finds the
+        eigenvalues nearest that shift, and can miss the pair's nearest
+        neighbour in a crowd (an overdamped branch of the N = 14 frictional
+        packing then stepped across an avoided crossing at 1e-4 relative).
     axis_index : bool
         Check the identity of every overdamped branch at grid points by the
         inertia of ``Q(s, xi)`` just below it (one real sparse LDL^T each; see
@@ -189,6 +196,7 @@ class TraceSettings:
     subspace_rate: float = 0.5
     subspace_max: int = 10
     neighbour_every: int = 4
+    neighbour_fresh: bool = False
     axis_index: bool = True
 
     def __post_init__(self):
@@ -198,14 +206,15 @@ class TraceSettings:
                              f"{least}: a restarted path basis would have no room to grow")
 
     def strict(self) -> TraceSettings:
-        """Smaller steps, a neighbour estimate at every step with a larger Krylov space.
+        """Smaller steps; a neighbour estimate at every step, at the pair, in a larger Krylov space.
 
         What an interval of an overdamped branch whose identity check failed is
         traced again with (several times the work of the defaults).
         """
         return dataclasses.replace(self, predictor_tol=min(self.predictor_tol, 1e-5),
                                    gap_fraction=min(self.gap_fraction, 0.1),
-                                   neighbour_every=1, krylov=max(self.krylov, 6))
+                                   neighbour_every=1, neighbour_fresh=True,
+                                   krylov=max(self.krylov, 6))
 
 
 @dataclass
@@ -844,8 +853,16 @@ class ModeTracer:
         factorization.
         """
         fam = self.fam
-        if fam.shift is None or pt.indicator < self.cfg.ep_ratio:
+        if pt.indicator < self.cfg.ep_ratio:
             return None  # near an exceptional point the neighbour is the partner branch
+        if self.cfg.neighbour_fresh and (
+                fam.shift is None or abs(fam.shift - pt.omega) > 1e-6 * abs(pt.omega)):
+            try:  # shift-invert about the pair itself (off it by 1e-8, not singular)
+                self._factor(pt.omega * (1 + 1e-8), pt.xi)
+            except SolveFailure:
+                return None
+        if fam.shift is None:
+            return None
         sigma, xi, w = fam.shift, pt.xi, pt.omega
         u = self._start_vector() if seed is None else self._start_vector() + seed.x
         k = self.cfg.krylov
