@@ -10,6 +10,7 @@ References (PHYSICS.md sections 5 and 9):
 """
 
 import functools
+import warnings
 
 import numpy as np
 import pytest
@@ -216,6 +217,55 @@ def test_grid_point_on_the_exceptional_point():
     assert tr.omega[2, 0] == tr.partner[2, 0] == tr.omega_c[0]
     assert abs(tr.omega_c[0] + 1j * w0[3]) <= 1e-12 * w0[3]
     assert np.isnan(tr.partner[1, 0]) and np.isfinite(tr.partner[3, 0])
+
+
+@pytest.mark.parametrize("method", ["dense", "mumps"])
+@pytest.mark.parametrize("delta", [-1e-13, 1e-14, 1e-13, 1e-11])
+def test_grid_point_a_few_ulps_from_the_exceptional_point(method, delta):
+    """A grid point at xi_c (1 + delta), closer than the two roots there can be told
+    apart (or nearly), changes nothing else: the point after it is the exact root, on
+    both branches (before, a march started from the all but defective pair there and
+    stalled: NaN and a warning). The pair at xi_c (1 + delta) itself is the root to
+    the accuracy of a defective eigenvalue, sqrt(eps)."""
+    M, C, K = _chain()
+    problem = QuadraticEigenproblem.from_matrices(M, C, K)
+    lam = np.linalg.eigvalsh(K.toarray())[3]
+    w0 = np.sqrt(lam)
+    xi_c = 2 / w0**3
+    xi = np.array([0.0, 0.5 * xi_c, xi_c * (1 + delta), 1.2 * xi_c])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no branch may end
+        tr = trace_modes(problem, xi, start=[w0], method=method)
+    b = xi * lam * lam
+    disc = np.sqrt((b * b - 4 * lam).astype(complex))
+    r1, r2 = (-1j * b + 1j * disc) / 2, (-1j * b - 1j * disc) / 2
+    slow = np.where(np.abs(r1) < np.abs(r2), r1, r2)
+    fast = np.where(np.abs(r1) < np.abs(r2), r2, r1)
+    assert abs(tr.omega[3, 0] - slow[3]) <= PATH_RTOL * w0
+    assert abs(tr.partner[3, 0] - fast[3]) <= PATH_RTOL * w0
+    near = slow[2] if delta > 0 else np.where(r1[2].real > 0, r1[2], r2[2])
+    assert abs(tr.omega[2, 0] - near) <= 1e-7 * w0
+    assert np.isnan(tr.partner[2, 0]) == (delta < 0)
+
+
+@pytest.mark.parametrize("delta", [-1e-13, 1e-13, 1e-11])
+def test_grid_point_a_few_ulps_from_xi_c_on_a_packing(delta):
+    """The same on the N = 14 frictional packing (contact damping), the mode at
+    9.31e4 rad/s, both paths: no branch ends, and the last grid point equals a trace
+    whose grid keeps away from xi_c (there, before, the pair at xi_c (1 + delta) was not
+    found: an error, or NaN from there on with a warning)."""
+    model = _model(14, "stick", "contact")
+    w00, xi_c = 93139.57180226564, 2.032907979675046e-05
+    ref = trace_modes(model, [0.0, 1e-5, 2.5e-5], start=[w00], method="dense")
+    assert ref.xi_c[0] == pytest.approx(xi_c, rel=1e-12)
+    for method in ("dense", "mumps"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            tr = trace_modes(model, [0.0, 1e-5, xi_c * (1 + delta), 2.5e-5], start=[w00],
+                             method=method)
+        assert abs(tr.omega[3, 0] - ref.omega[2, 0]) <= PATH_RTOL * w00
+        assert abs(tr.partner[3, 0] - ref.partner[2, 0]) <= PATH_RTOL * w00
+        assert np.isfinite(tr.omega[2, 0]) and np.isnan(tr.partner[2, 0]) == (delta < 0)
 
 
 # -------------------------------------------------------------- contact damping

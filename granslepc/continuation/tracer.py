@@ -368,6 +368,7 @@ class _Walker:
     passed: _EP | None = None  # the first exceptional point it went through (to the axis)
     index: int | None = None  # on the axis: negatives of Q just below its s (its identity)
     check: _Check | None = None  # the identity check's state (axis branches)
+    left: _EP | None = None  # just passed, its expansion not yet followed out to its reach
 
     def value(self, pt=None) -> complex:
         """The eigenvalue this branch stands for at pt (default its current point)."""
@@ -1102,6 +1103,11 @@ class ModeTracer:
 
         With ``ref`` (a pair of the same branch) the result must also pass the MAC test
         against it. Not ``required``: None if the corrector fails (no eigensolver).
+        Where neither the corrector nor (``required``) the eigensolver gives a pair
+        within a quarter of the two members' distance of the expansion's (so close to
+        the exceptional point that the two are not told apart: a grid point a few
+        ulps from it), the expansion's own pair is taken if it meets the backward
+        error (and the MAC test).
         """
         d = ep.orientation * (xi - ep.xi)
         if member == "complex":
@@ -1134,10 +1140,14 @@ class ModeTracer:
         new, why = self._correct(xi, omega_p, x_p, cvec, accept, axis,
                                  space=(x_p, ref.x) if use else None,
                                  gap=np.inf if use else None)
+        if new is None and required:
+            new = self._fallback(xi, omega_p, x_p, accept, axis)
+        if new is None:
+            own = self._evaluate(xi, x_p, omega_p, axis, fixed=True)
+            if own.eta <= self.cfg.eta_target and accept(own) is None:
+                new = own
         if new is None and not required:
             return None
-        if new is None:
-            new = self._fallback(xi, omega_p, x_p, accept, axis)
         if new is None:
             raise ConvergenceError(
                 f"no eigenpair found near the exceptional point at xi = "
@@ -1190,14 +1200,8 @@ class ModeTracer:
                 member = self._member(w)
                 d = min(g - ep.xi, ep.reach_alone)
                 w.pt, w.prev, w.ep, w.tries = self._near(ep, ep.xi + d, member), None, None, 0
-                # out along the expansion in steps of 8, each pair checked against the last;
-                # where that fails (another eigenvalue close by) the march takes over
-                while d < min(g - ep.xi, ep.reach):
-                    d = min(8 * d, g - ep.xi, ep.reach)
-                    rung = self._near(ep, ep.xi + d, member, ref=w.pt, required=False)
-                    if rung is None:
-                        break
-                    w.pt = rung
+                w.left = ep
+                self._out(w, g)
                 # the branch's identity on the axis, from a pair the expansion vouches for
                 # (its distance to the other branch there is 2 beta sqrt(xi - xi_e))
                 w.index = None
@@ -1209,6 +1213,10 @@ class ModeTracer:
                 continue
             if w.pt.xi >= g:
                 return w.pt, reached
+            if w.left is not None:  # a grid point just past an exceptional point came first
+                self._out(w, g)
+                if w.pt.xi >= g:
+                    return w.pt, reached
             axis = w.kind == "axis"
             try:
                 w.pt, w.prev = self._march(w.pt, w.prev, g, axis=axis,
@@ -1227,6 +1235,29 @@ class ModeTracer:
                             "not be located: Newton on its conditions failed") from None
                     continue
                 w.ep = ep
+
+    def _out(self, w: _Walker, g):
+        """Out along the expansion of the exceptional point ``w.left`` towards xi = g.
+
+        From the branch's pair (taken from the expansion), in steps of 8 in
+        ``xi - xi_e``, each pair checked against the last, up to g or the expansion's
+        reach; where a pair fails (another eigenvalue close by) the march takes over.
+        A grid point just past the exceptional point stops this short of the reach:
+        ``w.left`` is kept, and the next call goes on from there, so that no march
+        starts from a pair all but defective (whose tangent grows as
+        ``|xi - xi_e|^(-1/2)``, and whose steps would have to grow from that distance).
+        """
+        ep, member = w.left, self._member(w)
+        d = w.pt.xi - ep.xi
+        while d < min(g - ep.xi, ep.reach):
+            d = min(8 * d, g - ep.xi, ep.reach)
+            rung = self._near(ep, ep.xi + d, member, ref=w.pt, required=False)
+            if rung is None:
+                w.left = None
+                return
+            w.pt = rung
+        if d >= ep.reach:
+            w.left = None
 
     # ============================================================= identity
     @property
