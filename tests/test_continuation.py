@@ -465,12 +465,16 @@ def test_bad_input():
     w0, _ = _undamped(14, "slip")
     good = np.linspace(0, 1e-5, 5)
     for bad in ([0, 2e-6, 1e-6], [0, 1e-6, 1e-6], [-1e-6, 1e-6], [0, np.nan], [0, np.inf],
-                [], [[0, 1e-6]], "xi"):
+                [], [[0, 1e-6]], "xi", ["0", "1e-6"], [False, True], [0, [1e-6]], None):
         with pytest.raises(InputError, match="xi"):
             trace_modes(model, bad, start=[w0[3]])
+    # so large that omega^2 M overflows at the fast roots (before: a PETSc error)
+    with pytest.raises(InputError, match="floating-point range"):
+        trace_modes(model, [0.0, 1e300], start=[w0[3]])
     for bad, what in (([0.0], "> 0"), ([-w0[3]], "> 0"), ([np.nan], "finite"), ([], "empty"),
                       ("some", "'all'"), ([10 * w0[-1]], "far from every undamped mode"),
-                      ([w0[3], w0[3] * (1 + 1e-3)], "same undamped mode")):
+                      ([w0[3], w0[3] * (1 + 1e-3)], "same undamped mode"),
+                      (None, "numbers"), ([str(w0[3])], "numbers")):
         with pytest.raises(InputError, match=what):
             trace_modes(model, good, start=bad)
     with pytest.raises(InputError, match="tol"):
@@ -487,7 +491,8 @@ def test_bad_input():
                       ({"krylov": True}, "integer >= 1"), ({"mac_min": 1.5}, r"in \(0, 1\)"),
                       ({"gap_fraction": np.nan}, r"in \(0, 1\)"),
                       ({"basis_max": 8}, "basis_max = 8 is below"), ([1e-5], "dict"),
-                      ({"axis_index": 1}, "True or False")):
+                      ({"axis_index": 1}, "True or False"),
+                      ({"neighbour_fresh": "yes"}, "True or False")):
         with pytest.raises(InputError, match=what):
             trace_modes(model, good, start=[w0[3]], settings=bad)
     # no damping pattern

@@ -60,11 +60,19 @@ def _family(family, comm):
     return problem, model
 
 
-def _grid(xi):
+def _numbers(value, what):
+    """``value`` as a float array, if it holds numbers (not strings, bools or objects)."""
     try:
-        g = np.array(xi, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"xi must be an array of damping times in s, got {xi!r}") from None
+        kind = np.asarray(value).dtype.kind
+    except (TypeError, ValueError):  # ragged
+        kind = "O"
+    if kind not in "iuf":
+        raise InputError(f"{what}, got {value!r}")
+    return np.array(value, dtype=float)
+
+
+def _grid(xi):
+    g = _numbers(xi, "xi must be an array of damping times in s (numbers)")
     if g.ndim != 1 or g.size == 0:
         raise InputError(f"xi must be a non-empty 1-d array of damping times (s), got shape "
                          f"{g.shape}")
@@ -85,11 +93,7 @@ def _starts(start):
             raise InputError(f"start must be 'all' or undamped frequencies in rad/s, got "
                              f"{start!r}")
         return "all"
-    try:
-        s = np.array(start, dtype=float).ravel()
-    except (TypeError, ValueError):
-        raise InputError(f"start must be 'all' or undamped frequencies in rad/s, got "
-                         f"{start!r}") from None
+    s = _numbers(start, "start must be 'all' or undamped frequencies in rad/s (numbers)").ravel()
     if s.size == 0:
         raise InputError("start is empty: give at least one undamped frequency (rad/s)")
     if not np.all(np.isfinite(s)) or np.any(s <= 0):
@@ -466,6 +470,11 @@ def trace_modes(family, xi, *, start, comm=None, tol=1e-10, method="auto", group
                          f"{DENSE_MAX}: use method='mumps'")
     fu = problem.frequency_unit
     norms = problem.norms
+    top = float(grid[-1] * fu * norms[1])  # xi ||C||: the fast overdamped roots ~ xi ||C|| / ||M||
+    if not np.isfinite(top * top / norms[0]):
+        raise InputError(f"xi up to {grid[-1]:.6g} s is beyond the floating-point range of this "
+                         "family: omega^2 M at its fast overdamped roots (|omega| ~ xi ||C|| / "
+                         "||M||) would overflow")
     w0, vectors = _pick_starts(problem, start, kind == "dense", float(start_rtol))
     modes = list(zip(w0, vectors, strict=True))
     grid_r = grid * fu
