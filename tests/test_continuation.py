@@ -258,6 +258,7 @@ def test_grid_point_a_few_ulps_from_xi_c_on_a_packing(delta):
     w00, xi_c = 93139.57180226564, 2.032907979675046e-05
     ref = trace_modes(model, [0.0, 1e-5, 2.5e-5], start=[w00], method="dense")
     assert ref.xi_c[0] == pytest.approx(xi_c, rel=1e-12)
+    near = _dense_spectrum(model, xi_c * (1 + delta))  # every eigenvalue there, rad/s
     for method in ("dense", "mumps"):
         with warnings.catch_warnings():
             warnings.simplefilter("error")
@@ -265,7 +266,14 @@ def test_grid_point_a_few_ulps_from_xi_c_on_a_packing(delta):
                              method=method)
         assert abs(tr.omega[3, 0] - ref.omega[2, 0]) <= PATH_RTOL * w00
         assert abs(tr.partner[3, 0] - ref.partner[2, 0]) <= PATH_RTOL * w00
-        assert np.isfinite(tr.omega[2, 0]) and np.isnan(tr.partner[2, 0]) == (delta < 0)
+        assert np.isnan(tr.partner[2, 0]) == (delta < 0)
+        # the pair at xi_c (1 + delta): eigenvalues to the accuracy of a defective one
+        for w in (tr.omega[2, 0], tr.partner[2, 0]) if delta > 0 else (tr.omega[2, 0],):
+            assert np.min(np.abs(near - w)) <= 1e-7 * abs(w)
+        # the entry counts were taken where the two branches are told apart (a count at
+        # the pair a few ulps past xi_c, with an offset wider than their distance, would
+        # give both the same count, and a needless retrace later)
+        assert tr.work["retraces"][0] == 0
 
 
 # -------------------------------------------------------------- contact damping
@@ -465,12 +473,20 @@ def test_bad_input():
     w0, _ = _undamped(14, "slip")
     good = np.linspace(0, 1e-5, 5)
     for bad in ([0, 2e-6, 1e-6], [0, 1e-6, 1e-6], [-1e-6, 1e-6], [0, np.nan], [0, np.inf],
-                [], [[0, 1e-6]], "xi", ["0", "1e-6"], [False, True], [0, [1e-6]], None):
+                [], [[0, 1e-6]], "xi", ["0", "1e-6"], [False, True], [0, True], [0, [1e-6]],
+                None):
         with pytest.raises(InputError, match="xi"):
             trace_modes(model, bad, start=[w0[3]])
     # so large that omega^2 M overflows at the fast roots (before: a PETSc error)
-    with pytest.raises(InputError, match="floating-point range"):
-        trace_modes(model, [0.0, 1e300], start=[w0[3]])
+    for top in (1e100, 1e300, 1.7e308):
+        with pytest.raises(InputError, match="floating-point range"):
+            trace_modes(model, [0.0, top], start=[w0[3]])
+    # numbers that are not floats are numbers
+    from decimal import Decimal
+    from fractions import Fraction
+    for ok in (np.array([0.0, 1e-6], dtype=object), [Fraction(0), Decimal("1e-6")],
+               np.array([0, 1e-6], np.float32)):
+        assert trace_modes(model, ok, start=[w0[3]]).omega.shape == (2, 1)
     for bad, what in (([0.0], "> 0"), ([-w0[3]], "> 0"), ([np.nan], "finite"), ([], "empty"),
                       ("some", "'all'"), ([10 * w0[-1]], "far from every undamped mode"),
                       ([w0[3], w0[3] * (1 + 1e-3)], "same undamped mode"),
@@ -781,6 +797,9 @@ def test_an_avoided_crossing_in_a_crowd_is_not_stepped_across():
     pair = np.sort(s_axis[np.argsort(np.abs(s_axis - sc))[:2]])
     assert pair[1] - pair[0] > 0.01 * sc and pair[0] < sc < pair[1]
     entry = negatives(pair[0] * (1 - 1e-9), xc * (1 + 1e-4))
+    # the case this test is for: the default first pass steps across and is retraced (if it
+    # no longer does, the retrace's estimates need another case to be exercised)
+    assert sparse.work["retraces"][0] >= 1 and fresh.work["retraces"][0] == 0
     for tr in (dense, sparse, fresh):
         for i in np.flatnonzero(xi > xc):
             s = -tr.omega[i, 0].imag

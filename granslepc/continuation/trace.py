@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 from collections.abc import Mapping
 
 import numpy as np
@@ -61,14 +62,15 @@ def _family(family, comm):
 
 
 def _numbers(value, what):
-    """``value`` as a float array, if it holds numbers (not strings, bools or objects)."""
+    """``value`` as a float array, if it holds numbers (not strings, bools or None)."""
     try:
-        kind = np.asarray(value).dtype.kind
-    except (TypeError, ValueError):  # ragged
-        kind = "O"
-    if kind not in "iuf":
+        items = np.asarray(value, dtype=object).ravel()
+        out = np.array(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):  # ragged, or not numbers
+        raise InputError(f"{what}, got {value!r}") from None
+    if any(v is None or isinstance(v, (str, bytes, bool, np.bool_)) for v in items):
         raise InputError(f"{what}, got {value!r}")
-    return np.array(value, dtype=float)
+    return out
 
 
 def _grid(xi):
@@ -470,11 +472,14 @@ def trace_modes(family, xi, *, start, comm=None, tol=1e-10, method="auto", group
                          f"{DENSE_MAX}: use method='mumps'")
     fu = problem.frequency_unit
     norms = problem.norms
-    top = float(grid[-1] * fu * norms[1])  # xi ||C||: the fast overdamped roots ~ xi ||C|| / ||M||
-    if not np.isfinite(top * top / norms[0]):
+    # xi ||C||: the fast overdamped roots have |omega| ~ xi ||C|| / ||M||, and the residual's
+    # squared norm (|omega|^2 ||M||)^2 must stay finite (Python floats: no overflow warning)
+    top = float(grid[-1]) * float(fu) * float(norms[1])
+    big = top * top / float(norms[0])
+    if not math.isfinite(big * big):
         raise InputError(f"xi up to {grid[-1]:.6g} s is beyond the floating-point range of this "
-                         "family: omega^2 M at its fast overdamped roots (|omega| ~ xi ||C|| / "
-                         "||M||) would overflow")
+                         "family: the squared residual norm at its fast overdamped roots "
+                         "(|omega| ~ xi ||C|| / ||M||) would overflow")
     w0, vectors = _pick_starts(problem, start, kind == "dense", float(start_rtol))
     modes = list(zip(w0, vectors, strict=True))
     grid_r = grid * fu

@@ -44,7 +44,8 @@ Step size
     and a step that closes that distance at most by ``gap_fraction`` at the two
     pairs' relative speed. The nearest other eigenvalue and its tangent are
     estimated after every step with the factorization in use (Arnoldi, a few
-    solves, see ``ModeTracer._neighbour``): without them a branch moving
+    solves, see ``ModeTracer._neighbour``; in a retrace with a factorization at
+    the pair, ``neighbour_fresh``): without them a branch moving
     smoothly takes long steps and can jump across a narrow avoided crossing
     onto the other branch with a high MAC (the crowded overdamped branches of
     a packing do this). Below ``gap_floor`` two eigenvalues may pass each
@@ -851,7 +852,8 @@ class ModeTracer:
         fixed pseudo-random vector (the same on every rank and layout); then
         Rayleigh-Ritz of P on the Krylov space (a small quadratic eigenproblem).
         The Ritz pair nearest pt.omega is the estimate. ``krylov`` solves, no
-        factorization.
+        factorization (with ``neighbour_fresh``: one first, at the pair, unless the one
+        in use is there already).
         """
         fam = self.fam
         if pt.indicator < self.cfg.ep_ratio:
@@ -1306,8 +1308,13 @@ class ModeTracer:
 
     @staticmethod
     def _gap(w: _Walker, pt: _Point) -> float:
-        """Distance from pt to the other branch of the exceptional point ahead (inf if none)."""
-        ep = w.ep
+        """Distance from pt to the other branch of the exceptional point ahead or just left.
+
+        inf if there is none. ``w.left`` (a grid point a few ulps past it came first) is
+        as close: without it the count of such a pair would be taken with an offset
+        wider than the two branches' distance.
+        """
+        ep = w.ep if w.ep is not None else w.left
         return 2 * ep.beta * math.sqrt(abs(ep.xi - pt.xi)) if ep is not None else np.inf
 
     def _snapshot(self, w: _Walker, i):
