@@ -44,8 +44,8 @@ def rayleigh_root(m, b, k, guess):  # pragma: no cover (compiled)
     near = abs(m) * abs(guess) ** 2 + abs(b) * abs(guess)
     if near <= 1e-8 * abs(k) or (near == 0 and k == 0):
         return guess
-    if m == 0:
-        return guess if b == 0 else k / (1j * b)
+    if m == 0:  # b != 0 here: with m = b = 0 the test above returned the guess
+        return k / (1j * b)
     ib = 1j * b
     disc = np.sqrt(ib * ib + 4 * m * k)
     q = -0.5 * (ib + disc if abs(ib + disc) >= abs(ib - disc) else ib - disc)

@@ -745,6 +745,10 @@ class ModeTracer:
             self.fam.factor(moved, xi)
             return moved
 
+    def _factor_at(self, pt: _Point):
+        """Factorize P at the pair itself, off its eigenvalue by 1e-8 (not singular)."""
+        return self._factor(pt.omega * (1 + 1e-8), pt.xi)
+
     # ============================================================ predictor
     def _predict(self, pt: _Point, prev, xi_new):
         h = xi_new - pt.xi
@@ -860,8 +864,8 @@ class ModeTracer:
             return None  # near an exceptional point the neighbour is the partner branch
         if self.cfg.neighbour_fresh and (
                 fam.shift is None or abs(fam.shift - pt.omega) > 1e-6 * abs(pt.omega)):
-            try:  # shift-invert about the pair itself (off it by 1e-8, not singular)
-                self._factor(pt.omega * (1 + 1e-8), pt.xi)
+            try:  # shift-invert about the pair itself
+                self._factor_at(pt)
             except SolveFailure:
                 return None
         if fam.shift is None:
@@ -1407,7 +1411,7 @@ class ModeTracer:
             if w.pt is not None:  # a factorization and a neighbour estimate at its pair
                 w.pt.h = h / 8
                 self.fam.select(w.slot)
-                self._factor(w.pt.omega * (1 + 1e-8), w.pt.xi)
+                self._factor_at(w.pt)
                 if self._basis is not None:
                     self._basis.restart((w.pt.x, *w.pt.older))
                 w.pt.nb, w.pt.nb_age = self._neighbour(w.pt, None), 0
